@@ -1,0 +1,74 @@
+# Fibres in a papermachine headbox: make targets (see README.md).
+#   make run    - install what is missing, run the paper's headbox case end to end
+#   make test   - install what is missing, run the test suite (real OpenFOAM, coarse mesh)
+
+PYTHON ?= python3
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+CASE   ?= cases/headbox.toml
+SMOKE  ?= cases/smoke.toml
+RUNS   ?= runs
+NP     ?=
+SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+NPARG  := $(if $(NP),--np $(NP),)
+export WM_PROJECT_DIR ?= /usr/share/openfoam
+export OMP_NUM_THREADS ?= 1
+
+.PHONY: setup openfoam test run mesh flow fibres smoke validate grid-study bench report check lint
+
+$(STAMP): pyproject.toml
+	@echo "==> Python: creating $(VENV) and installing the dependencies of pyproject.toml"
+	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "Python >= 3.11 required"'
+	$(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	@touch $(STAMP)
+
+setup: $(STAMP)
+
+openfoam:
+	@if command -v simpleFoam >/dev/null 2>&1 && command -v gmshToFoam >/dev/null 2>&1; then \
+	  echo "==> OpenFOAM: found $$(command -v simpleFoam)"; \
+	else \
+	  echo "==> OpenFOAM: installing the Debian package openfoam (apt-get)"; \
+	  $(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openfoam; \
+	fi
+
+test: setup openfoam
+	$(VPY) -m pytest -q
+
+run: setup openfoam
+	$(VPY) -m pipeline --runs $(RUNS) run --case $(CASE) $(NPARG)
+
+mesh: setup
+	$(VPY) -m pipeline --runs $(RUNS) mesh --case $(CASE)
+
+flow: setup openfoam
+	$(VPY) -m pipeline --runs $(RUNS) flow --case $(CASE) $(NPARG)
+
+fibres: setup openfoam
+	$(VPY) -m pipeline --runs $(RUNS) fibres --case $(CASE)
+
+report: setup
+	$(VPY) -m pipeline --runs $(RUNS) report --case $(CASE)
+
+smoke: setup openfoam
+	$(VPY) -m pipeline --runs $(RUNS) run --case $(SMOKE)
+
+validate: setup
+	$(VPY) -m pipeline --runs $(RUNS) validate all
+
+grid-study: setup openfoam
+	$(VPY) -m pipeline --runs $(RUNS) grid-study --case $(CASE) $(NPARG)
+
+bench: setup openfoam
+	$(VPY) benchmarks/fibre_step.py
+	$(VPY) benchmarks/interpolation.py
+	$(VPY) benchmarks/headbox_fibres.py
+	$(VPY) benchmarks/flow_paper_case.py
+
+check: setup
+	$(VPY) -m pipeline check --case $(CASE)
+
+lint: setup
+	$(VPY) -m ruff check .

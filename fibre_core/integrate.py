@@ -1,0 +1,286 @@
+"""Time integration of a fibre population in any flow.
+
+One step, for every fibre at once: flow -> forces -> constraints -> update,
+then the stop conditions (centre passes ``x_end``; a sphere leaves the fluid)
+and the stability checks. Stopped fibres no longer advance. Histories are
+recorded every ``record_interval`` seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from .fibres import ACTIVE, REACHED, WALL_CONTACT, FibreState
+from .flows import check_flow_values
+from .kernels import (
+    flexible_step,
+    gather_points,
+    joint_gaps,
+    max_joint_angles,
+    rigid_positions,
+    rigid_step,
+)
+
+
+class InstabilityError(RuntimeError):
+    """The time step is too large: the solution blew up or became inaccurate."""
+
+
+#: Largest rotation of a segment in one step (rad) before dt is declared too large.
+MAX_ROTATION_PER_STEP = 0.5
+#: Largest joint defect before correction, in sphere diameters.
+MAX_DEFECT = 5e-2
+
+
+@dataclass
+class History:
+    """Recorded snapshots: ``times (nr,)`` s, ``positions (nr, nf, n_max, 3)`` m,
+    ``centres (nr, nf, 3)`` m, ``end_to_end (nr, nf, 3)`` m, ``status (nr, nf)``."""
+
+    times: list = field(default_factory=list)
+    positions: list = field(default_factory=list)
+    centres: list = field(default_factory=list)
+    end_to_end: list = field(default_factory=list)
+    status: list = field(default_factory=list)
+
+    def add(self, t: float, state: FibreState) -> None:
+        self.times.append(t)
+        self.positions.append(state.positions())
+        self.centres.append(state.centres())
+        self.end_to_end.append(state.end_to_end())
+        self.status.append(state.status.copy())
+
+    def arrays(self) -> dict:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class Result:
+    state: FibreState
+    history: History
+    time: float
+    steps: int
+    max_joint_gap: float  # m, largest over the run, of the state after each step
+    max_joint_defect: float  # m, largest joint drift within one step, before correction
+    wall_time_s: float
+    flow_time_s: float
+    step_time_s: float
+
+    @property
+    def segment_steps(self) -> int:
+        return self._segment_steps
+
+    def summary(self) -> dict:
+        d = self.state.props.diameter
+        return {
+            "time_s": self.time,
+            "steps": self.steps,
+            "max_joint_gap_m": self.max_joint_gap,
+            "max_joint_gap_over_d": self.max_joint_gap / d,
+            "max_joint_defect_over_d": self.max_joint_defect / d,
+            "wall_time_s": self.wall_time_s,
+            "flow_time_s": self.flow_time_s,
+            "step_time_s": self.step_time_s,
+        }
+
+
+def _safe_dt(dt: float, grad: np.ndarray, omega_max: float) -> float:
+    rate = float(np.abs(grad).max()) if grad.size else 0.0
+    rate = max(rate, omega_max)
+    guess = 0.05 / rate if rate > 0 else dt / 4.0
+    return float(min(dt / 4.0, guess))
+
+
+def simulate(
+    state: FibreState,
+    flow,
+    dt: float,
+    t_end: float,
+    x_end: float | None = None,
+    record_interval: float | None = None,
+    check_walls: bool = False,
+    progress: bool = False,
+    desc: str = "fibre steps",
+) -> Result:
+    """Advance ``state`` in place until ``t_end`` or until every fibre has stopped.
+
+    Parameters
+    ----------
+    state : FibreState
+    flow : object with ``evaluate(points)`` and ``contains(points, radius)``
+    dt : float
+        Time step (s).
+    t_end : float
+        End time (s).
+    x_end : float, optional
+        A fibre whose centre passes ``x = x_end`` (m) stops with status ``REACHED``.
+    record_interval : float, optional
+        Snapshot interval (s); default: only the first and last states.
+    check_walls : bool
+        Stop a fibre with ``WALL_CONTACT`` when one of its spheres leaves the fluid.
+    """
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    if not (t_end > 0):
+        raise ValueError(f"t_end must be positive, got {t_end!r}")
+    p = state.props
+    d, mu, nu, m, inertia = p.diameter, p.mu, p.viscosity, p.mass, p.inertia
+    rid, fid = state.rigid_ids, state.flexible_ids
+    nseg_r = np.ascontiguousarray(state.nseg[rid])
+    nseg_f = np.ascontiguousarray(state.nseg[fid])
+    kb_f = np.ascontiguousarray(state.ei[fid] / d)
+    off_r = np.zeros(rid.size, dtype=np.int64)
+    off_f = np.zeros(fid.size, dtype=np.int64)
+    defect = np.zeros(fid.size)
+    rbuf = np.zeros((rid.size, state.n_max, 3))
+    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    every = None if record_interval is None else max(1, int(round(record_interval / dt)))
+    hist = History()
+    hist.add(0.0, state)
+    max_gap = float(joint_gaps(state.f_pos, state.f_dir, nseg_f, d).max()) if fid.size else 0.0
+    max_defect = 0.0
+    t = 0.0
+    flow_time = step_time = 0.0
+    seg_steps = 0
+    t_start = time.perf_counter()
+    bar = tqdm(total=n_steps, desc=desc, disable=not progress, mininterval=0.5, unit="step")
+    step = 0
+    for step in range(1, n_steps + 1):
+        active = state.status == ACTIVE
+        if not active.any():
+            step -= 1
+            break
+        t0 = time.perf_counter()
+        # 1. flow at every sphere centre of the active fibres
+        rigid_positions(state.r_centre, state.r_dir, nseg_r, d, rbuf)
+        pts_r = gather_points(rbuf, nseg_r, active[rid], off_r)
+        pts_f = gather_points(state.f_pos, nseg_f, active[fid], off_f)
+        off_f[off_f >= 0] += pts_r.shape[0]
+        points = (
+            np.concatenate([pts_r, pts_f])
+            if fid.size and rid.size
+            else (pts_r if rid.size else pts_f)
+        )
+        u, grad = flow.evaluate(points)
+        check_flow_values(getattr(flow, "name", type(flow).__name__), points, u, grad)
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        grad = np.ascontiguousarray(grad, dtype=np.float64)
+        t1 = time.perf_counter()
+        # 2-4. forces, constraints and update (compiled, all fibres at once)
+        if rid.size:
+            rigid_step(
+                state.r_centre,
+                state.r_dir,
+                state.r_vel,
+                state.r_omega,
+                nseg_r,
+                off_r,
+                u,
+                grad,
+                d,
+                mu,
+                nu,
+                m,
+                inertia,
+                dt,
+            )
+        if fid.size:
+            flexible_step(
+                state.f_pos,
+                state.f_dir,
+                state.f_vel,
+                state.f_omega,
+                nseg_f,
+                kb_f,
+                off_f,
+                u,
+                grad,
+                d,
+                mu,
+                nu,
+                m,
+                inertia,
+                dt,
+                defect,
+            )
+        t += dt
+        seg_steps += points.shape[0]
+        t2 = time.perf_counter()
+        flow_time += t1 - t0
+        step_time += t2 - t1
+        # 5. stability: detect blow-up before anything is passed on
+        om = 0.0
+        if rid.size:
+            om = float(np.abs(state.r_omega).max())
+        if fid.size:
+            om = max(om, float(np.abs(state.f_omega).max()))
+            max_defect = max(max_defect, float(defect.max()))
+        bad = (
+            not math.isfinite(om) or om * dt > MAX_ROTATION_PER_STEP or max_defect > MAX_DEFECT * d
+        )
+        if bad or (rid.size and not np.isfinite(state.r_centre).all()):
+            bar.close()
+            safe = _safe_dt(dt, grad, om if math.isfinite(om) else 0.0)
+            raise InstabilityError(
+                f"dt = {dt:.3g} s is too large for stability at t = {t:.4g} s "
+                f"(segment rotation {om * dt:.3g} rad per step, joint defect "
+                f"{max_defect / d:.3g} d); use dt <= {safe:.3g} s"
+            )
+        # 6. stop conditions
+        if x_end is not None or check_walls:
+            cen = state.centres() if x_end is not None else None
+            if x_end is not None:
+                reached = active & (cen[:, 0] >= x_end)
+                state.status[reached] = REACHED
+                state.t_stop[reached] = t
+            if check_walls:
+                inside = flow.contains(points, 0.5 * d)
+                if not inside.all():
+                    act_r, act_f = off_r >= 0, off_f >= 0
+                    owner = np.concatenate(
+                        [np.repeat(rid[act_r], nseg_r[act_r]), np.repeat(fid[act_f], nseg_f[act_f])]
+                    )
+                    hit = np.unique(owner[~inside])
+                    hit = hit[state.status[hit] == ACTIVE]
+                    state.status[hit] = WALL_CONTACT
+                    state.t_stop[hit] = t
+        if every is not None and step % every == 0:
+            hist.add(t, state)
+            if fid.size:
+                gaps = joint_gaps(state.f_pos, state.f_dir, nseg_f, d)
+                max_gap = max(max_gap, float(gaps.max()))
+        if step % 200 == 0:
+            bar.update(200)
+    bar.update(step - bar.n)
+    bar.close()
+    if fid.size:
+        max_gap = max(max_gap, float(joint_gaps(state.f_pos, state.f_dir, nseg_f, d).max()))
+    if not hist.times or hist.times[-1] != t:
+        hist.add(t, state)
+    res = Result(
+        state=state,
+        history=hist,
+        time=t,
+        steps=step,
+        max_joint_gap=max_gap,
+        max_joint_defect=max_defect,
+        wall_time_s=time.perf_counter() - t_start,
+        flow_time_s=flow_time,
+        step_time_s=step_time,
+    )
+    res._segment_steps = seg_steps
+    return res
+
+
+def joint_angles(state: FibreState) -> np.ndarray:
+    """Largest joint angle (rad) of each fibre (0 for rigid fibres)."""
+    out = np.zeros(state.n_fibres)
+    fid = state.flexible_ids
+    if fid.size:
+        out[fid] = max_joint_angles(state.f_dir, np.ascontiguousarray(state.nseg[fid]))
+    return out

@@ -1,0 +1,311 @@
+"""Fast interpolation of a CFD field on the structured channel mesh (U and grad U).
+
+The flow solution lives at the cell centroids of a structured quadrilateral
+mesh (one cell deep in z) whose columns are bounded by vertical lines and whose
+rows follow ``y = e h(x)`` (``h`` the local channel height). Centroids of such
+cells again lie on vertical lines and on rays ``y = e_bar h(x)``, so the
+centroids, completed by the boundary face centres (walls, inlet, outlet) and
+the four corners, form a logically structured *dual* grid ``(nX, nE)`` that
+covers the whole fluid.
+
+A point is located in ``O(log n)`` (binary search in x, then in ``e = y / h(x)``)
+and interpolated bilinearly in the isoparametric coordinates of its dual quad
+(a Newton inversion of the bilinear map). The velocity gradient is the exact
+derivative of that interpolant. Both reproduce a linear field exactly on any
+quadrilateral, so a linear velocity field and its constant gradient come back
+to round-off. Points beyond the first or last column are clamped to it (the
+flow is taken as constant along x there). z is ignored (2D flow).
+
+No OpenFOAM or VTK here: the arrays come from :mod:`pipeline.foam_io`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _search(arr, v):
+    """Index i with arr[i] <= v < arr[i+1], clamped to [0, len - 2]."""
+    lo = 0
+    hi = arr.shape[0] - 1
+    if v <= arr[0]:
+        return 0
+    if v >= arr[hi]:
+        return hi - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if arr[mid] <= v:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def _height(xn, hn, x):
+    i = _search(xn, x)
+    s = (x - xn[i]) / (xn[i + 1] - xn[i])
+    s = min(max(s, 0.0), 1.0)
+    return hn[i] + s * (hn[i + 1] - hn[i])
+
+
+@njit(cache=True)
+def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, out_g, want_grad):
+    nv = vals.shape[2]
+    for k in range(points.shape[0]):
+        x = min(max(points[k, 0], xcol[0]), xcol[-1])
+        y = points[k, 1]
+        h = _height(xn, hn, x)
+        e = y / h
+        i = _search(xcol, x)
+        j = _search(ecol, e)
+        x00, y00 = px[i, j], py[i, j]
+        x10, y10 = px[i + 1, j], py[i + 1, j]
+        x01, y01 = px[i, j + 1], py[i, j + 1]
+        x11, y11 = px[i + 1, j + 1], py[i + 1, j + 1]
+        s = (x - xcol[i]) / (xcol[i + 1] - xcol[i])
+        t = (e - ecol[j]) / (ecol[j + 1] - ecol[j])
+        jxs = jxt = jys = jyt = 0.0
+        for _ in range(6):
+            xs = (1 - s) * (1 - t) * x00 + s * (1 - t) * x10 + (1 - s) * t * x01 + s * t * x11
+            ys = (1 - s) * (1 - t) * y00 + s * (1 - t) * y10 + (1 - s) * t * y01 + s * t * y11
+            jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
+            jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
+            jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
+            jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
+            det = jxs * jyt - jxt * jys
+            rx = x - xs
+            ry = y - ys
+            ds = (jyt * rx - jxt * ry) / det
+            dt = (-jys * rx + jxs * ry) / det
+            s += ds
+            t += dt
+            if abs(ds) + abs(dt) < 1e-14:
+                break
+        jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
+        jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
+        jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
+        jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
+        det = jxs * jyt - jxt * jys
+        w00 = (1 - s) * (1 - t)
+        w10 = s * (1 - t)
+        w01 = (1 - s) * t
+        w11 = s * t
+        for c in range(nv):
+            v00 = vals[i, j, c]
+            v10 = vals[i + 1, j, c]
+            v01 = vals[i, j + 1, c]
+            v11 = vals[i + 1, j + 1, c]
+            out_v[k, c] = w00 * v00 + w10 * v10 + w01 * v01 + w11 * v11
+            if want_grad:
+                dvs = (1 - t) * (v10 - v00) + t * (v11 - v01)
+                dvt = (1 - s) * (v01 - v00) + s * (v11 - v10)
+                # [dv/dx, dv/dy] = [dv/ds, dv/dt] J^-1, J = [[jxs, jxt], [jys, jyt]]
+                out_g[k, c, 0] = (dvs * jyt - dvt * jys) / det
+                out_g[k, c, 1] = (-dvs * jxt + dvt * jxs) / det
+                out_g[k, c, 2] = 0.0
+
+
+@njit(cache=True)
+def _contains_kernel(points, xn, hn, radius, out):
+    for k in range(points.shape[0]):
+        h = _height(xn, hn, points[k, 0])
+        out[k] = abs(points[k, 1]) + radius <= 0.5 * h
+
+
+@dataclass(frozen=True)
+class DualGrid:
+    """The dual grid of a structured channel mesh.
+
+    Attributes
+    ----------
+    px, py : (nX, nE) arrays
+        Dual points (m): boundary face centres, cell centroids, corners.
+    xcol : (nX,) array
+        Column abscissae used to locate points (m).
+    ecol : (nE,) array
+        Row coordinates ``e = y / h(x)`` in [-1/2, 1/2].
+    x_nodes, h_nodes : (nx + 1,) arrays
+        Mesh node columns (m) and the channel height there (m).
+    """
+
+    px: np.ndarray
+    py: np.ndarray
+    xcol: np.ndarray
+    ecol: np.ndarray
+    x_nodes: np.ndarray
+    h_nodes: np.ndarray
+
+    def height(self, x) -> np.ndarray:
+        return np.interp(x, self.x_nodes, self.h_nodes)
+
+
+class StructuredFieldFlow:
+    """A CFD velocity field on a :class:`DualGrid`, behind the flow interface.
+
+    Parameters
+    ----------
+    grid : DualGrid
+    velocity : (nX, nE, 3) array
+        Velocity at the dual points (m/s); only x and y are used (2D).
+    fields : dict of (nX, nE, ncomp) arrays, optional
+        Other fields (k, R, p ...) at the dual points, for :meth:`sample`.
+    """
+
+    name = "cfd"
+
+    def __init__(self, grid: DualGrid, velocity: np.ndarray, fields: dict | None = None):
+        nx, ne = grid.px.shape
+        velocity = np.asarray(velocity, dtype=float)
+        if velocity.shape != (nx, ne, 3):
+            raise ValueError(f"velocity must be {(nx, ne, 3)}, got {velocity.shape}")
+        if not np.isfinite(velocity).all():
+            raise ValueError("the CFD velocity field contains non-finite values")
+        self.grid = grid
+        self._uv = np.ascontiguousarray(velocity[..., :2])
+        self.fields = {k: np.ascontiguousarray(v, dtype=float) for k, v in (fields or {}).items()}
+        self.x_min = float(grid.x_nodes[0])
+        self.x_max = float(grid.x_nodes[-1])
+
+    def evaluate(self, points: np.ndarray):
+        """Velocity ``(n, 3)`` (m/s) and gradient ``(n, 3, 3)`` (1/s) at ``points (n, 3)``."""
+        pts = np.ascontiguousarray(points, dtype=float)
+        n = pts.shape[0]
+        v = np.empty((n, 2))
+        g2 = np.empty((n, 2, 3))
+        g = self.grid
+        _interp_kernel(pts, g.xcol, g.ecol, g.px, g.py, self._uv, g.x_nodes, g.h_nodes, v, g2, True)
+        u = np.zeros((n, 3))
+        u[:, :2] = v
+        grad = np.zeros((n, 3, 3))
+        grad[:, :2, :] = g2
+        return u, grad
+
+    def sample(self, name: str, points: np.ndarray) -> np.ndarray:
+        """Interpolated values ``(n, ncomp)`` of another field at ``points``."""
+        vals = self.fields[name]
+        if vals.ndim == 2:
+            vals = vals[..., None]
+        pts = np.ascontiguousarray(points, dtype=float)
+        out = np.empty((pts.shape[0], vals.shape[2]))
+        dummy = np.empty((1, vals.shape[2], 3))
+        g = self.grid
+        _interp_kernel(
+            pts, g.xcol, g.ecol, g.px, g.py, vals, g.x_nodes, g.h_nodes, out, dummy, False
+        )
+        return out
+
+    def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
+        pts = np.ascontiguousarray(points, dtype=float)
+        out = np.empty(pts.shape[0], dtype=np.bool_)
+        _contains_kernel(pts, self.grid.x_nodes, self.grid.h_nodes, float(radius), out)
+        return out
+
+    def height(self, x) -> np.ndarray:
+        return self.grid.height(x)
+
+
+def build_dual_grid(
+    cell_centres: np.ndarray,
+    cell_values: dict,
+    walls: tuple[np.ndarray, dict],
+    inlet: tuple[np.ndarray, dict],
+    outlet: tuple[np.ndarray, dict],
+    x_nodes: np.ndarray,
+    h_nodes: np.ndarray,
+) -> tuple[DualGrid, dict]:
+    """Assemble the dual grid from unordered cell and boundary-face data.
+
+    Parameters
+    ----------
+    cell_centres : (n, 3) array
+        Cell centroids (m) in any order.
+    cell_values : dict name -> (n, ncomp) array
+    walls, inlet, outlet : (face_centres (m, 3), dict name -> (m, ncomp))
+        Boundary faces of each patch with the same field names.
+    x_nodes, h_nodes : (nx + 1,) arrays
+        Node columns of the mesh and the channel height there.
+
+    Returns
+    -------
+    grid : DualGrid
+    values : dict name -> (nX, nE, ncomp) array
+    """
+    cc = np.asarray(cell_centres, dtype=float)
+    n = cc.shape[0]
+    nx = x_nodes.size - 1
+    if n % nx:
+        raise ValueError(f"{n} cells do not fill {nx} columns: the mesh is not structured")
+    ny = n // nx
+    tol = 1e-7 * (x_nodes[-1] - x_nodes[0])
+    # sort cells into columns (by x), then rows (by e = y / h)
+    col = np.clip(np.searchsorted(x_nodes, cc[:, 0]) - 1, 0, nx - 1)
+    e = cc[:, 1] / np.interp(cc[:, 0], x_nodes, h_nodes)
+    order = np.lexsort((e, col))
+    if not np.array_equal(np.bincount(col, minlength=nx), np.full(nx, ny)):
+        raise ValueError("cells are not arranged in columns of equal size")
+    cx = cc[order, 0].reshape(nx, ny)
+    cy = cc[order, 1].reshape(nx, ny)
+    ce = e[order].reshape(nx, ny)
+    if np.abs(cx - cx[:, :1]).max() > tol:
+        raise ValueError("cell centres of a column are not aligned in x")
+    e_rows = ce.mean(axis=0)
+    if np.abs(ce - e_rows).max() > 1e-6:
+        raise ValueError("cell rows do not follow y = e h(x)")
+
+    def boundary_sorted(data, key):
+        pts, vals = data
+        o = np.argsort(key(np.asarray(pts)))
+        return np.asarray(pts)[o], {k: np.asarray(v)[o] for k, v in vals.items()}
+
+    wp, wv = walls
+    wp = np.asarray(wp)
+    bottom = wp[:, 1] < 0
+    bp, bv = boundary_sorted(
+        (wp[bottom], {k: np.asarray(v)[bottom] for k, v in wv.items()}), lambda p: p[:, 0]
+    )
+    tp, tv = boundary_sorted(
+        (wp[~bottom], {k: np.asarray(v)[~bottom] for k, v in wv.items()}), lambda p: p[:, 0]
+    )
+    ip, iv = boundary_sorted(inlet, lambda p: p[:, 1])
+    op, ov = boundary_sorted(outlet, lambda p: p[:, 1])
+    if bp.shape[0] != nx or tp.shape[0] != nx or ip.shape[0] != ny or op.shape[0] != ny:
+        raise ValueError("boundary faces do not match the structured cell layout")
+    nX, nE = nx + 2, ny + 2
+    px = np.zeros((nX, nE))
+    py = np.zeros((nX, nE))
+    px[1:-1, 1:-1], py[1:-1, 1:-1] = cx, cy
+    px[1:-1, 0], py[1:-1, 0] = bp[:, 0], bp[:, 1]
+    px[1:-1, -1], py[1:-1, -1] = tp[:, 0], tp[:, 1]
+    px[0, 1:-1], py[0, 1:-1] = ip[:, 0], ip[:, 1]
+    px[-1, 1:-1], py[-1, 1:-1] = op[:, 0], op[:, 1]
+    for ci, xi in ((0, x_nodes[0]), (-1, x_nodes[-1])):
+        h = np.interp(xi, x_nodes, h_nodes)
+        px[ci, 0], py[ci, 0] = xi, -h / 2
+        px[ci, -1], py[ci, -1] = xi, h / 2
+    values = {}
+    for name, cv in cell_values.items():
+        cv = np.asarray(cv, dtype=float)
+        cv = cv.reshape(n, -1)
+        nc = cv.shape[1]
+        arr = np.zeros((nX, nE, nc))
+        arr[1:-1, 1:-1] = cv[order].reshape(nx, ny, nc)
+        arr[1:-1, 0] = np.asarray(bv[name]).reshape(nx, nc)
+        arr[1:-1, -1] = np.asarray(tv[name]).reshape(nx, nc)
+        arr[0, 1:-1] = np.asarray(iv[name]).reshape(ny, nc)
+        arr[-1, 1:-1] = np.asarray(ov[name]).reshape(ny, nc)
+        # corners: linear extrapolation along the wall from its first two faces
+        for ci, a, b in ((0, 1, 2), (-1, -2, -3)):
+            for rj in (0, -1):
+                xa, xb = px[a, rj], px[b, rj]
+                w = (px[ci, rj] - xa) / (xb - xa)
+                arr[ci, rj] = arr[a, rj] + w * (arr[b, rj] - arr[a, rj])
+        values[name] = arr
+    xcol = np.concatenate([[x_nodes[0]], cx[:, 0], [x_nodes[-1]]])
+    ecol = np.concatenate([[-0.5], e_rows, [0.5]])
+    grid = DualGrid(px, py, xcol, ecol, np.asarray(x_nodes, float), np.asarray(h_nodes, float))
+    return grid, values

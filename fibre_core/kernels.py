@@ -1,0 +1,457 @@
+"""Compiled time-step kernels for chains of spheres (numba).
+
+All kernels work on a whole population at once. Fibre ``f`` has ``nseg[f]``
+spheres; per-sphere arrays are padded to ``(n_fibres, n_max, 3)``. The flow at
+the sphere centres of the *active* fibres comes in flat arrays ``u (n, 3)``
+(m/s) and ``grad (n, 3, 3)`` (1/s, ``grad[k, i, j] = du_i/dx_j``), fibre ``f``
+owning rows ``offset[f] : offset[f] + nseg[f]`` (``offset[f] = -1``: inactive).
+
+Model (Kondora & Asendrych 2012, Eqs. 1-12, with the corrections of NOTES.md):
+
+* sphere ``i`` of diameter ``d`` has mass ``m = rho_p pi d^3 / 6`` and moment of
+  inertia ``I = m d^2 / 10``;
+* drag ``F = 3 pi mu d f(Re) (u - v)`` with Morsi & Alexander's ``f``, the
+  Reynolds number taken from the slip of the previous step;
+* torque ``T = pi mu d^3 (Omega - omega)``, ``Omega = curl(u) / 2``;
+* bending torque ``k_b theta n`` at each joint (``theta n`` the rotation
+  vector that takes ``z_i`` to ``z_{i+1}``) on sphere ``i`` and its reaction
+  on sphere ``i + 1``;
+* drag, inertia and bending are implicit (backward Euler); positions advance
+  with the new velocities (Eq. 3, Eq. 12).
+
+Two kernels:
+
+``rigid_step``
+    The exact rigid-body limit ``k_b -> inf`` of the chain: the internal joint
+    forces and bending torques cancel in the sums, leaving one 6x6 system per
+    fibre for the translational velocity ``V`` and angular velocity ``W``.
+``flexible_step``
+    The articulated chain: joint forces ``X_j`` and angular velocities
+    ``omega_i`` from one block-tridiagonal system per fibre (6x6 blocks,
+    Eq. 11 with the bending stiffness made implicit), solved by block Thomas.
+    Positions are then rebuilt from the directions about the centroid so the
+    joints stay closed; the pre-correction joint defect is returned.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .drag import drag_factor
+
+
+@njit(cache=True)
+def _solve_inplace(a, b, n, k):
+    """Solve ``a[:n, :n] x = b[:n, :k]`` by LU with partial pivoting; ``b`` gets ``x``."""
+    for c in range(n):
+        piv = c
+        big = abs(a[c, c])
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > big:
+                big = abs(a[r, c])
+                piv = r
+        if piv != c:
+            for j in range(n):
+                t = a[c, j]
+                a[c, j] = a[piv, j]
+                a[piv, j] = t
+            for j in range(k):
+                t = b[c, j]
+                b[c, j] = b[piv, j]
+                b[piv, j] = t
+        inv = 1.0 / a[c, c]
+        for r in range(c + 1, n):
+            fct = a[r, c] * inv
+            if fct != 0.0:
+                for j in range(c + 1, n):
+                    a[r, j] -= fct * a[c, j]
+                for j in range(k):
+                    b[r, j] -= fct * b[c, j]
+    for c in range(n - 1, -1, -1):
+        inv = 1.0 / a[c, c]
+        for j in range(k):
+            s = b[c, j]
+            for q in range(c + 1, n):
+                s -= a[c, q] * b[q, j]
+            b[c, j] = s * inv
+
+
+@njit(cache=True)
+def rigid_positions(centre, p, nseg, seg_len, out):
+    """Sphere centres ``out (nf, n_max, 3)`` of straight chains about ``centre`` along ``p``."""
+    for f in range(centre.shape[0]):
+        n = nseg[f]
+        for i in range(n):
+            s = (i - 0.5 * (n - 1)) * seg_len
+            for c in range(3):
+                out[f, i, c] = centre[f, c] + s * p[f, c]
+
+
+@njit(cache=True)
+def gather_points(pos, nseg, active, offset):
+    """Flat ``(n, 3)`` array of the sphere centres of active fibres; fills ``offset``."""
+    total = 0
+    for f in range(pos.shape[0]):
+        if active[f]:
+            offset[f] = total
+            total += nseg[f]
+        else:
+            offset[f] = -1
+    pts = np.empty((total, 3))
+    for f in range(pos.shape[0]):
+        o = offset[f]
+        if o >= 0:
+            for i in range(nseg[f]):
+                for c in range(3):
+                    pts[o + i, c] = pos[f, i, c]
+    return pts
+
+
+@njit(cache=True)
+def rigid_step(centre, p, vel, omega, nseg, offset, u, grad, d, mu, nu, mass, inertia, dt):
+    """Advance rigid fibres one step in place.
+
+    Parameters
+    ----------
+    centre, p, vel, omega : (nf, 3) arrays
+        Centre (m), unit direction, velocity (m/s), angular velocity (rad/s).
+    nseg, offset : (nf,) int arrays
+    u, grad : (n, 3), (n, 3, 3)
+        Flow at the sphere centres of the active fibres.
+    d, mu, nu, mass, inertia, dt : float
+        Sphere diameter (= segment length, m), dynamic (Pa s) and kinematic
+        (m^2/s) viscosity, sphere mass (kg) and moment of inertia (kg m^2), step (s).
+    """
+    c_t = 3.0 * math.pi * mu * d
+    c_r = math.pi * mu * d**3
+    m_dt = mass / dt
+    i_dt = inertia / dt
+    mat = np.empty((6, 6))
+    rhs = np.empty((6, 1))
+    for f in range(centre.shape[0]):
+        o = offset[f]
+        if o < 0:
+            continue
+        n = nseg[f]
+        px, py, pz = p[f, 0], p[f, 1], p[f, 2]
+        wx, wy, wz = omega[f, 0], omega[f, 1], omega[f, 2]
+        # W x p
+        wpx = wy * pz - wz * py
+        wpy = wz * px - wx * pz
+        wpz = wx * py - wy * px
+        a_sum = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        fx = fy = fz = 0.0
+        gx = gy = gz = 0.0
+        ox = oy = oz = 0.0
+        for i in range(n):
+            s = (i - 0.5 * (n - 1)) * d
+            vx = vel[f, 0] + s * wpx
+            vy = vel[f, 1] + s * wpy
+            vz = vel[f, 2] + s * wpz
+            ux = u[o + i, 0]
+            uy = u[o + i, 1]
+            uz = u[o + i, 2]
+            slip = math.sqrt((ux - vx) ** 2 + (uy - vy) ** 2 + (uz - vz) ** 2)
+            cd = c_t * drag_factor(slip * d / nu)
+            a = m_dt + cd
+            a_sum += a
+            s1 += a * s
+            s2 += a * s * s
+            qx = m_dt * vx + cd * ux
+            qy = m_dt * vy + cd * uy
+            qz = m_dt * vz + cd * uz
+            fx += qx
+            fy += qy
+            fz += qz
+            gx += s * (py * qz - pz * qy)
+            gy += s * (pz * qx - px * qz)
+            gz += s * (px * qy - py * qx)
+            g = grad[o + i]
+            ox += 0.5 * (g[2, 1] - g[1, 2])
+            oy += 0.5 * (g[0, 2] - g[2, 0])
+            oz += 0.5 * (g[1, 0] - g[0, 1])
+        bw = n * (i_dt + c_r)
+        gx += n * i_dt * wx + c_r * ox
+        gy += n * i_dt * wy + c_r * oy
+        gz += n * i_dt * wz + c_r * oz
+        # [[A I, -S1 [p]x], [S1 [p]x, S2 (I - p p^T) + Bw I]]
+        for r in range(6):
+            for c in range(6):
+                mat[r, c] = 0.0
+        for r in range(3):
+            mat[r, r] = a_sum
+        cx = ((0.0, -pz, py), (pz, 0.0, -px), (-py, px, 0.0))
+        pv = (px, py, pz)
+        for r in range(3):
+            for c in range(3):
+                mat[r, 3 + c] = -s1 * cx[r][c]
+                mat[3 + r, c] = s1 * cx[r][c]
+                mat[3 + r, 3 + c] = s2 * ((1.0 if r == c else 0.0) - pv[r] * pv[c])
+            mat[3 + r, 3 + r] += bw
+        rhs[0, 0] = fx
+        rhs[1, 0] = fy
+        rhs[2, 0] = fz
+        rhs[3, 0] = gx
+        rhs[4, 0] = gy
+        rhs[5, 0] = gz
+        _solve_inplace(mat, rhs, 6, 1)
+        for c in range(3):
+            vel[f, c] = rhs[c, 0]
+            omega[f, c] = rhs[3 + c, 0]
+            centre[f, c] += dt * rhs[c, 0]
+        wx, wy, wz = rhs[3, 0], rhs[4, 0], rhs[5, 0]
+        nx = px + dt * (wy * pz - wz * py)
+        ny = py + dt * (wz * px - wx * pz)
+        nz = pz + dt * (wx * py - wy * px)
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        p[f, 0] = nx / norm
+        p[f, 1] = ny / norm
+        p[f, 2] = nz / norm
+
+
+@njit(cache=True)
+def _bend_vector(z0, z1, out):
+    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad)."""
+    cx = z0[1] * z1[2] - z0[2] * z1[1]
+    cy = z0[2] * z1[0] - z0[0] * z1[2]
+    cz = z0[0] * z1[1] - z0[1] * z1[0]
+    sn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    cs = z0[0] * z1[0] + z0[1] * z1[1] + z0[2] * z1[2]
+    theta = math.atan2(sn, cs)
+    scale = theta / sn if sn > 1e-300 else 1.0
+    out[0] = cx * scale
+    out[1] = cy * scale
+    out[2] = cz * scale
+    return theta
+
+
+@njit(cache=True)
+def _fill_cross(mat, r0, c0, z, sign):
+    """``mat[r0:r0+3, c0:c0+3] = sign * [z]x`` (the cross-product matrix)."""
+    mat[r0, c0] = 0.0
+    mat[r0, c0 + 1] = -sign * z[2]
+    mat[r0, c0 + 2] = sign * z[1]
+    mat[r0 + 1, c0] = sign * z[2]
+    mat[r0 + 1, c0 + 1] = 0.0
+    mat[r0 + 1, c0 + 2] = -sign * z[0]
+    mat[r0 + 2, c0] = -sign * z[1]
+    mat[r0 + 2, c0 + 1] = sign * z[0]
+    mat[r0 + 2, c0 + 2] = 0.0
+
+
+@njit(cache=True)
+def _fill_proj(mat, r0, c0, t, scale):
+    """``mat[r0:r0+3, c0:c0+3] += scale * (I - t t^T)``."""
+    for r in range(3):
+        for c in range(3):
+            mat[r0 + r, c0 + c] += scale * ((1.0 if r == c else 0.0) - t[r] * t[c])
+
+
+@njit(cache=True)
+def flexible_step(
+    pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia, dt, defect
+):
+    """Advance flexible chains one step in place (implicit drag, inertia and bending).
+
+    Parameters
+    ----------
+    pos, z, vel, omega : (nf, n_max, 3) arrays
+        Sphere centres (m), unit directions, velocities (m/s), angular velocities (rad/s).
+    nseg, offset : (nf,) int arrays
+    kb : (nf,) array
+        Joint bending constant ``k_b`` (N m / rad), ``E I / d``.
+    u, grad : flat flow arrays (see module docstring).
+    defect : (nf,) array
+        Out: largest joint gap (m) before the position correction of this step.
+    """
+    h = 0.5 * d
+    c_t = 3.0 * math.pi * mu * d
+    c_r = math.pi * mu * d**3
+    m_dt = mass / dt
+    a_w = inertia / dt + c_r
+    w_ref = a_w
+    sx = w_ref / h  # X = sx * Xs: scaled joint force
+    nmax = pos.shape[1]
+    av = np.empty(nmax)
+    bv = np.empty((nmax, 3))
+    bw = np.empty((nmax, 3))
+    bend = np.zeros((nmax + 1, 3))  # bend[j + 1]: joint j; bend[0], bend[n] = 0
+    tang = np.zeros((nmax + 1, 3))
+    qmat = np.empty((nmax, 6, 6))
+    gvec = np.empty((nmax, 6))
+    dmat = np.empty((6, 6))
+    lo = np.empty((6, 6))
+    up = np.empty((6, 6))
+    sol = np.empty((6, 7))
+    y = np.empty((nmax, 6))
+    for f in range(pos.shape[0]):
+        o = offset[f]
+        if o < 0:
+            continue
+        n = nseg[f]
+        kdt = kb[f] * dt
+        for i in range(n):
+            sl = 0.0
+            for c in range(3):
+                sl += (u[o + i, c] - vel[f, i, c]) ** 2
+            cd = c_t * drag_factor(math.sqrt(sl) * d / nu)
+            av[i] = m_dt + cd
+            g = grad[o + i]
+            om0 = 0.5 * (g[2, 1] - g[1, 2])
+            om1 = 0.5 * (g[0, 2] - g[2, 0])
+            om2 = 0.5 * (g[1, 0] - g[0, 1])
+            for c in range(3):
+                bv[i, c] = m_dt * vel[f, i, c] + cd * u[o + i, c]
+            bw[i, 0] = inertia / dt * omega[f, i, 0] + c_r * om0
+            bw[i, 1] = inertia / dt * omega[f, i, 1] + c_r * om1
+            bw[i, 2] = inertia / dt * omega[f, i, 2] + c_r * om2
+        for c in range(3):
+            bend[0, c] = 0.0
+            bend[n, c] = 0.0
+            tang[0, c] = 0.0
+            tang[n, c] = 0.0
+        for j in range(n - 1):
+            _bend_vector(z[f, j], z[f, j + 1], bend[j + 1])
+            tn = 0.0
+            for c in range(3):
+                tang[j + 1, c] = z[f, j, c] + z[f, j + 1, c]
+                tn += tang[j + 1, c] ** 2
+            tn = math.sqrt(tn)
+            for c in range(3):
+                tang[j + 1, c] /= tn
+        # forward sweep of block Thomas: cell i = [omega_i, Xs_i]
+        for i in range(n):
+            for r in range(6):
+                for c in range(6):
+                    dmat[r, c] = 0.0
+                    lo[r, c] = 0.0
+                    up[r, c] = 0.0
+            # rotation rows (scaled by 1 / w_ref)
+            for r in range(3):
+                dmat[r, r] = a_w / w_ref
+            if i > 0:
+                _fill_proj(dmat, 0, 0, tang[i], kdt / w_ref)
+                _fill_proj(lo, 0, 0, tang[i], -kdt / w_ref)
+                _fill_cross(lo, 0, 3, z[f, i], 1.0)
+            if i < n - 1:
+                _fill_proj(dmat, 0, 0, tang[i + 1], kdt / w_ref)
+                _fill_proj(up, 0, 0, tang[i + 1], -kdt / w_ref)
+                _fill_cross(dmat, 0, 3, z[f, i], 1.0)
+            for c in range(3):
+                sol[c, 6] = (bw[i, c] + kb[f] * (bend[i + 1, c] - bend[i, c])) / w_ref
+            # constraint rows of joint i (scaled by 1 / h)
+            if i < n - 1:
+                _fill_cross(dmat, 3, 0, z[f, i], -1.0)
+                diag = -(1.0 / av[i] + 1.0 / av[i + 1]) * sx / h
+                _fill_cross(up, 3, 0, z[f, i + 1], -1.0)
+                for r in range(3):
+                    dmat[3 + r, 3 + r] = diag
+                    up[3 + r, 3 + r] = sx / h / av[i + 1]
+                    if i > 0:
+                        lo[3 + r, 3 + r] = sx / h / av[i]
+                    sol[3 + r, 6] = -(bv[i, r] / av[i] - bv[i + 1, r] / av[i + 1]) / h
+            else:
+                for r in range(3):
+                    dmat[3 + r, 3 + r] = 1.0
+                    sol[3 + r, 6] = 0.0
+            if i > 0:
+                # D -= Lo Q_{i-1}; r -= Lo g_{i-1}
+                for r in range(6):
+                    for c in range(6):
+                        acc = 0.0
+                        for q in range(6):
+                            acc += lo[r, q] * qmat[i - 1, q, c]
+                        dmat[r, c] -= acc
+                    acc = 0.0
+                    for q in range(6):
+                        acc += lo[r, q] * gvec[i - 1, q]
+                    sol[r, 6] -= acc
+            for r in range(6):
+                for c in range(6):
+                    sol[r, c] = up[r, c]
+            _solve_inplace(dmat, sol, 6, 7)
+            for r in range(6):
+                for c in range(6):
+                    qmat[i, r, c] = sol[r, c]
+                gvec[i, r] = sol[r, 6]
+        # backward sweep
+        for r in range(6):
+            y[n - 1, r] = gvec[n - 1, r]
+        for i in range(n - 2, -1, -1):
+            for r in range(6):
+                acc = gvec[i, r]
+                for c in range(6):
+                    acc -= qmat[i, r, c] * y[i + 1, c]
+                y[i, r] = acc
+        # velocities, then positions and directions
+        for i in range(n):
+            for c in range(3):
+                xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
+                xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
+                vel[f, i, c] = (bv[i, c] + xm - xp) / av[i]
+                omega[f, i, c] = y[i, c]
+                pos[f, i, c] += dt * vel[f, i, c]
+            wx, wy, wz = omega[f, i, 0], omega[f, i, 1], omega[f, i, 2]
+            zx, zy, zz = z[f, i, 0], z[f, i, 1], z[f, i, 2]
+            nx = zx + dt * (wy * zz - wz * zy)
+            ny = zy + dt * (wz * zx - wx * zz)
+            nz = zz + dt * (wx * zy - wy * zx)
+            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+            z[f, i, 0] = nx / norm
+            z[f, i, 1] = ny / norm
+            z[f, i, 2] = nz / norm
+        # joint defect, then rebuild the chain about its centroid (closes the joints)
+        worst = 0.0
+        for j in range(n - 1):
+            gap = 0.0
+            for c in range(3):
+                gap += (pos[f, j, c] + h * z[f, j, c] - pos[f, j + 1, c] + h * z[f, j + 1, c]) ** 2
+            worst = max(worst, math.sqrt(gap))
+        defect[f] = worst
+        for c in range(3):
+            cen = 0.0
+            for i in range(n):
+                cen += pos[f, i, c]
+            cen /= n
+            acc = 0.0
+            tot = 0.0
+            for i in range(n):
+                if i > 0:
+                    acc += h * (z[f, i - 1, c] + z[f, i, c])
+                tot += acc
+            shift = cen - tot / n
+            acc = 0.0
+            for i in range(n):
+                if i > 0:
+                    acc += h * (z[f, i - 1, c] + z[f, i, c])
+                pos[f, i, c] = shift + acc
+
+
+@njit(cache=True)
+def joint_gaps(pos, z, nseg, seg_len):
+    """Largest joint gap (m) of each fibre: ``|r_j + l/2 z_j - (r_{j+1} - l/2 z_{j+1})|``."""
+    h = 0.5 * seg_len
+    out = np.zeros(pos.shape[0])
+    for f in range(pos.shape[0]):
+        for j in range(nseg[f] - 1):
+            gap = 0.0
+            for c in range(3):
+                gap += (pos[f, j, c] + h * z[f, j, c] - pos[f, j + 1, c] + h * z[f, j + 1, c]) ** 2
+            out[f] = max(out[f], math.sqrt(gap))
+    return out
+
+
+@njit(cache=True)
+def max_joint_angles(z, nseg):
+    """Largest angle (rad) between neighbouring segment directions, per fibre."""
+    out = np.zeros(z.shape[0])
+    tmp = np.empty(3)
+    for f in range(z.shape[0]):
+        for j in range(nseg[f] - 1):
+            out[f] = max(out[f], _bend_vector(z[f, j], z[f, j + 1], tmp))
+    return out

@@ -1,0 +1,215 @@
+"""Fill the OpenFOAM case templates from a case configuration.
+
+Boundary conditions (patch names from :mod:`geometry.patches`): inlet fixed
+velocity (uniform bulk velocity or a tabulated profile) and turbulence from the
+intensity ``I`` and length scale ``l`` (``k = 1.5 (I U)^2``,
+``epsilon = C_mu^0.75 k^1.5 / l``, ``omega = sqrt(k) / (C_mu^0.25 l)``,
+``R = 2/3 k I``); outlet ``p = 0``; walls no-slip with wall functions
+(``kqRWallFunction`` for k and R, ``epsilonWallFunction``, ``omegaWallFunction``,
+``nutkWallFunction``); ``frontAndBack`` empty.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import string
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from geometry.contraction import THICKNESS, Contraction
+
+from .foamfile import format_list, internal_field_text
+
+TEMPLATES = Path(__file__).parent / "templates"
+C_MU = 0.09
+
+#: Solver settings per stage: SIMPLEC for both, per the facts found on this build.
+SETTINGS = {
+    "eddy": {"consistent": "yes", "relax_p": 1.0, "relax_u": 0.9, "relax_turb": 0.8},
+    "rsm": {"consistent": "yes", "relax_p": 1.0, "relax_u": 0.9, "relax_turb": 0.7},
+}
+MODEL_COEFFS = {
+    "LRR": "LRRCoeffs { wallReflection yes; }",
+    "SSG": "SSGCoeffs { couplingFactor 0.5; }",
+    "kEpsilon": "",
+    "kOmegaSST": "",
+}
+
+
+@dataclass(frozen=True)
+class InletTurbulence:
+    k: float  # m^2/s^2
+    epsilon: float  # m^2/s^3
+    omega: float  # 1/s
+
+
+def inlet_turbulence(u_in: float, intensity: float, length_scale: float) -> InletTurbulence:
+    k = 1.5 * (intensity * u_in) ** 2
+    eps = C_MU**0.75 * k**1.5 / length_scale
+    omega = math.sqrt(k) / (C_MU**0.25 * length_scale)
+    return InletTurbulence(k, eps, omega)
+
+
+def read_inlet_profile(path: str, inlet_height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tabulated inlet profile: CSV with columns ``y_star,u_star``.
+
+    ``y_star`` in [-1, 1] is ``y / (h_in / 2)``; ``u_star`` is the velocity over the
+    bulk velocity (the profile is rescaled to carry the flow rate exactly).
+    """
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    try:
+        y, u = np.asarray(data["y_star"], float), np.asarray(data["u_star"], float)
+    except (ValueError, KeyError) as exc:
+        raise ValueError(f"flow.inlet_profile {path}: needs columns y_star,u_star") from exc
+    order = np.argsort(y)
+    y, u = y[order], u[order]
+    if y[0] > -1 + 1e-6 or y[-1] < 1 - 1e-6 or np.any(u < 0) or not np.isfinite(u).all():
+        raise ValueError(f"flow.inlet_profile {path}: y_star must span [-1, 1], u_star >= 0")
+    return y * inlet_height / 2, u
+
+
+def _fill(src: Path, dst: Path, values: dict) -> None:
+    text = string.Template(src.read_text()).substitute(values)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.write_text(text)
+
+
+def write_case(
+    case_dir: Path,
+    case,
+    model: str,
+    stage: str,
+    end_time: int,
+    centres: np.ndarray | None = None,
+    inlet_centres: np.ndarray | None = None,
+) -> None:
+    """Write system/, constant/ and 0/ for ``model`` (``stage`` 'eddy' or 'rsm').
+
+    ``centres (n, 3)`` (cell centres) give the initial velocity the ideal 1D
+    solution ``Q / (h(x) W)``; ``inlet_centres`` place a tabulated inlet profile.
+    """
+    geom = Contraction.from_case(case.geometry)
+    fl = case.flow
+    u_in = float(geom.mean_velocity(fl.flow_rate, geom.x_min))
+    u_out = float(geom.mean_velocity(fl.flow_rate, geom.length))
+    turb = inlet_turbulence(u_in, fl.turbulence_intensity, fl.length_scale)
+    tol = fl.residual_tolerance
+    s = SETTINGS[stage]
+    vals = {
+        "end_time": end_time,
+        "write_interval": end_time,
+        "turb_div": "limitedLinear 1" if stage == "eddy" else "upwind",
+        "consistent": s["consistent"],
+        "relax_p": s["relax_p"],
+        "relax_u": s["relax_u"],
+        "relax_turb": s["relax_turb"],
+        "tol_p": tol,
+        "tol_u": tol,
+        "tol_turb": 10 * tol,
+        "tol_r": 10 * tol,
+        "n_procs": fl.n_procs,
+        "nu": fl.viscosity,
+        "model": model,
+        "model_coeffs": MODEL_COEFFS[model],
+        "k": turb.k,
+        "epsilon": turb.epsilon,
+        "omega": turb.omega,
+        "u_out": u_out,
+    }
+    if centres is not None:
+        ux = geom.mean_velocity(fl.flow_rate, centres[:, 0])
+        vals["u_internal"] = format_list(np.stack([ux, 0 * ux, 0 * ux], axis=1), "vector")
+    else:
+        vals["u_internal"] = f"uniform ({u_in} 0 0)"
+    if fl.inlet_profile:
+        if inlet_centres is None:
+            raise ValueError("a tabulated inlet profile needs the inlet face centres")
+        y, ustar = read_inlet_profile(fl.inlet_profile, geom.inlet_height)
+        prof = np.interp(inlet_centres[:, 1], y, ustar)
+        prof *= u_in / prof.mean()  # uniform faces across: mean carries the flow rate
+        vals["u_inlet"] = format_list(np.stack([prof, 0 * prof, 0 * prof], axis=1), "vector")
+    else:
+        vals["u_inlet"] = f"uniform ({u_in} 0 0)"
+    case_dir = Path(case_dir)
+    for name in ("controlDict", "fvSchemes", "fvSolution", "decomposeParDict"):
+        _fill(TEMPLATES / "system" / name, case_dir / "system" / name, vals)
+    for name in ("transportProperties", "turbulenceProperties"):
+        _fill(TEMPLATES / "constant" / name, case_dir / "constant" / name, vals)
+    if stage == "eddy":
+        zero = case_dir / "0"
+        zero.mkdir(exist_ok=True)
+        for name in ("U", "p", "k", "epsilon", "omega", "nut"):
+            _fill(TEMPLATES / "0" / name, zero / name, vals)
+
+
+def write_reynolds_stress(time_dir: Path, case) -> None:
+    """Turn ``turbulenceProperties:R`` (from the eddy-viscosity run) into the field ``R``.
+
+    The internal field is kept; boundaries are set for the Reynolds-stress model
+    (inlet isotropic ``2/3 k``, walls ``kqRWallFunction``, outlet inletOutlet).
+    """
+    time_dir = Path(time_dir)
+    src = time_dir / "turbulenceProperties:R"
+    if not src.is_file():
+        raise FileNotFoundError(f"{src} was not written by the R function object")
+    geom = Contraction.from_case(case.geometry)
+    fl = case.flow
+    u_in = float(geom.mean_velocity(fl.flow_rate, geom.x_min))
+    k = inlet_turbulence(u_in, fl.turbulence_intensity, fl.length_scale).k
+    r_in = f"uniform ({2 * k / 3} 0 0 {2 * k / 3} 0 {2 * k / 3})"
+    internal = internal_field_text(src)
+    text = f"""FoamFile
+{{
+    version     2.0;
+    format      ascii;
+    class       volSymmTensorField;
+    object      R;
+}}
+
+dimensions      [0 2 -2 0 0 0 0];
+internalField   {internal};
+boundaryField
+{{
+    inlet
+    {{
+        type            fixedValue;
+        value           {r_in};
+    }}
+    outlet
+    {{
+        type            inletOutlet;
+        inletValue      {r_in};
+        value           {r_in};
+    }}
+    walls
+    {{
+        type            kqRWallFunction;
+        value           uniform (0 0 0 0 0 0);
+    }}
+    frontAndBack
+    {{
+        type            empty;
+    }}
+}}
+"""
+    (time_dir / "R").write_text(text)
+    src.unlink()
+
+
+def flux_to_flow_rate(flux_per_thickness: float, span: float) -> float:
+    """Face-flux sum over a patch (m^3/s through the one-cell slab) to Q over the span."""
+    return flux_per_thickness * span / THICKNESS
+
+
+def clean_time_dirs(case_dir: Path, keep: str) -> None:
+    """Remove every time directory but ``0`` and ``keep``."""
+    for d in Path(case_dir).iterdir():
+        if d.is_dir() and d.name not in ("0", keep):
+            try:
+                float(d.name)
+            except ValueError:
+                continue
+            shutil.rmtree(d)

@@ -1,0 +1,300 @@
+"""Typed, validated case configuration (TOML -> frozen dataclasses).
+
+One file describes a case. Every key, its type, its default and its allowed
+range is declared once here, in ``SCHEMA``; the dataclasses are built from it.
+All quantities are SI (m, s, kg, m^3/s, m^2/s, N m^2).
+
+Validation happens before any work: an unknown key, a wrong type, a value out
+of range or a contradiction raises :class:`ConfigError`, whose message is one
+line naming the key (``section.key``) and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: Mesh levels: name -> target cell count (the paper's grid series plus CI's coarse grid).
+MESH_LEVELS = {
+    "coarse": 3_000,
+    "20k": 20_000,
+    "40k": 40_000,
+    "60k": 60_000,
+    "85k": 85_000,
+    "paper": 85_000,
+    "105k": 105_000,
+}
+TURBULENCE_MODELS = ("LRR", "SSG", "kEpsilon", "kOmegaSST")
+REYNOLDS_STRESS_MODELS = ("LRR", "SSG")
+
+
+class ConfigError(ValueError):
+    """A case file problem; ``key`` names the offending ``section.key``."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    inlet_height: float
+    outlet_height: float
+    length: float
+    span: float
+    inlet_section: float
+
+
+@dataclass(frozen=True)
+class Mesh:
+    level: str
+    wall_grading: float
+    outlet_refinement: float
+
+
+@dataclass(frozen=True)
+class Flow:
+    flow_rate: float
+    viscosity: float
+    turbulence_model: str
+    turbulence_intensity: float
+    length_scale: float
+    inlet_profile: str
+    max_iterations: int
+    residual_tolerance: float
+    n_procs: int
+
+
+@dataclass(frozen=True)
+class Fibres:
+    diameter: float
+    lengths: tuple[float, ...]
+    density: float
+    bending_stiffness: tuple[Any, ...]
+    release_x_star: float
+    x_end_star: float
+    spanwise_positions: int
+    wall_margin: float
+    orientations: int
+    dt: float
+    record_interval: float
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    geometry: Geometry
+    mesh: Mesh
+    flow: Flow
+    fibres: Fibres
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("source")
+        return d
+
+    def section_hash(self, *sections: str) -> str:
+        """Stable hash of the named sections (the inputs of a stage)."""
+        d = self.to_dict()
+        blob = json.dumps({s: d[s] for s in sections}, sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# (type, default, low, high, low_open, high_open); None bounds are unbounded.
+_F = float
+SCHEMA: dict[str, dict[str, tuple]] = {
+    "geometry": {
+        "inlet_height": (_F, 0.085, 0.0, 10.0, True, False),
+        "outlet_height": (_F, 0.0135, 0.0, 10.0, True, False),
+        "length": (_F, 0.7, 0.0, 100.0, True, False),
+        "span": (_F, 0.12, 0.0, 100.0, True, False),
+        "inlet_section": (_F, 0.1, 0.0, 100.0, False, False),
+    },
+    "mesh": {
+        "level": (str, "paper", None, None, False, False),
+        "wall_grading": (_F, 8.0, 1.0, 1000.0, False, False),
+        "outlet_refinement": (_F, 3.0, 1.0, 100.0, False, False),
+    },
+    "flow": {
+        "flow_rate": (_F, 0.024, 0.0, 100.0, True, False),
+        "viscosity": (_F, 1.0e-6, 0.0, 1.0, True, False),
+        "turbulence_model": (str, "LRR", None, None, False, False),
+        "turbulence_intensity": (_F, 0.05, 0.0, 1.0, True, False),
+        "length_scale": (_F, 0.005, 0.0, 10.0, True, False),
+        "inlet_profile": (str, "", None, None, False, False),
+        "max_iterations": (int, 3000, 10, 1_000_000, False, False),
+        "residual_tolerance": (_F, 1.0e-5, 0.0, 0.1, True, False),
+        "n_procs": (int, 1, 1, 4096, False, False),
+    },
+    "fibres": {
+        "diameter": (_F, 25.0e-6, 0.0, 0.01, True, False),
+        "lengths": (list, [1.0e-3, 2.0e-3], None, None, False, False),
+        "density": (_F, 1500.0, 0.0, 1.0e5, True, False),
+        "bending_stiffness": (list, ["rigid", 2.6e-14], None, None, False, False),
+        "release_x_star": (_F, 4.0 / 7.0, 0.0, 1.0, False, True),
+        "x_end_star": (_F, 1.0, 0.0, 1.0, True, False),
+        "spanwise_positions": (int, 11, 1, 10_000, False, False),
+        "wall_margin": (_F, 0.05, 0.0, 0.5, False, True),
+        "orientations": (int, 18, 1, 100_000, False, False),
+        "dt": (_F, 2.0e-6, 0.0, 1.0e-2, True, False),
+        "record_interval": (_F, 2.0e-4, 0.0, 10.0, True, False),
+    },
+}
+_CLASSES = {"geometry": Geometry, "mesh": Mesh, "flow": Flow, "fibres": Fibres}
+
+
+def _range_text(lo, hi, lo_open, hi_open) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    return f"{left}{lo}, {hi}{right}"
+
+
+def _check_number(key: str, value: Any, typ, lo, hi, lo_open, hi_open) -> Any:
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"expected an integer, got {value!r}")
+    else:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(key, f"must be finite, got {value!r}")
+    if lo is not None:
+        bad_lo = value <= lo if lo_open else value < lo
+        bad_hi = value >= hi if hi_open else value > hi
+        if bad_lo or bad_hi:
+            rng = _range_text(lo, hi, lo_open, hi_open)
+            raise ConfigError(key, f"{value!r} is out of range, allowed {rng}")
+    return value
+
+
+def _check_value(section: str, name: str, value: Any) -> Any:
+    key = f"{section}.{name}"
+    typ, _default, lo, hi, lo_open, hi_open = SCHEMA[section][name]
+    if typ in (int, float):
+        return _check_number(key, value, typ, lo, hi, lo_open, hi_open)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"expected a string, got {value!r}")
+        return value
+    # lists
+    if name == "lengths":
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, list) or not value:
+            raise ConfigError(key, f"expected a non-empty list of lengths in m, got {value!r}")
+        return tuple(_check_number(key, v, float, 0.0, 1.0, True, False) for v in value)
+    if name == "bending_stiffness":
+        if not isinstance(value, list):
+            value = [value]
+        if not value:
+            raise ConfigError(key, 'expected "rigid" or E*I in N m^2 (or a list of them)')
+        out = []
+        for v in value:
+            if v == "rigid":
+                out.append("rigid")
+            elif isinstance(v, str):
+                raise ConfigError(key, f'expected "rigid" or a number E*I in N m^2, got {v!r}')
+            else:
+                out.append(_check_number(key, v, float, 0.0, 1.0, True, False))
+        return tuple(out)
+    raise AssertionError(key)  # pragma: no cover
+
+
+def _validate_relations(case: Case) -> None:
+    g, f, m, fl = case.geometry, case.fibres, case.mesh, case.flow
+    if g.outlet_height >= g.inlet_height:
+        raise ConfigError(
+            "geometry.outlet_height",
+            f"must be smaller than geometry.inlet_height ({g.outlet_height} >= {g.inlet_height})",
+        )
+    if m.level not in MESH_LEVELS:
+        raise ConfigError("mesh.level", f"unknown level {m.level!r}, allowed {sorted(MESH_LEVELS)}")
+    if fl.turbulence_model not in TURBULENCE_MODELS:
+        raise ConfigError(
+            "flow.turbulence_model",
+            f"unknown model {fl.turbulence_model!r}, allowed {list(TURBULENCE_MODELS)}",
+        )
+    if fl.inlet_profile and not Path(fl.inlet_profile).is_file():
+        raise ConfigError("flow.inlet_profile", f"file not found: {fl.inlet_profile}")
+    if f.x_end_star <= f.release_x_star:
+        raise ConfigError(
+            "fibres.x_end_star",
+            f"must lie downstream of fibres.release_x_star ({f.x_end_star} <= {f.release_x_star})",
+        )
+    for length in f.lengths:
+        if length < f.diameter:
+            raise ConfigError(
+                "fibres.lengths",
+                f"{length} m is shorter than one segment (fibres.diameter = {f.diameter} m)",
+            )
+    if f.record_interval < f.dt:
+        raise ConfigError("fibres.record_interval", f"must be >= fibres.dt ({f.dt})")
+    if not case.name.replace("-", "").replace("_", "").isalnum():
+        raise ConfigError("case.name", f"use letters, digits, '-' and '_' only, got {case.name!r}")
+
+
+def build_case(data: dict, source: str = "", name: str | None = None) -> Case:
+    """Validate a parsed TOML mapping and build the frozen :class:`Case`."""
+    if not isinstance(data, dict):
+        raise ConfigError("case", "expected a TOML table")
+    allowed = set(SCHEMA) | {"case"}
+    for section in data:
+        if section not in allowed:
+            raise ConfigError(section, f"unknown section, allowed {sorted(allowed)}")
+    meta = data.get("case", {})
+    if not isinstance(meta, dict):
+        raise ConfigError("case", "expected a table")
+    for key in meta:
+        if key != "name":
+            raise ConfigError(f"case.{key}", "unknown key, allowed ['name']")
+    case_name = meta.get("name", name or "case")
+    if not isinstance(case_name, str) or not case_name:
+        raise ConfigError("case.name", f"expected a non-empty string, got {case_name!r}")
+    sections = {}
+    for section, keys in SCHEMA.items():
+        given = data.get(section, {})
+        if not isinstance(given, dict):
+            raise ConfigError(section, "expected a table")
+        for key in given:
+            if key not in keys:
+                raise ConfigError(f"{section}.{key}", f"unknown key, allowed {sorted(keys)}")
+        values = {}
+        for key, spec in keys.items():
+            raw = given.get(key, spec[1])
+            values[key] = _check_value(section, key, raw)
+        sections[section] = _CLASSES[section](**values)
+    case = Case(name=case_name, source=source, **sections)
+    _validate_relations(case)
+    return case
+
+
+def load_case(path: str | Path) -> Case:
+    """Read and validate a case file. Raises :class:`ConfigError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("case", f"case file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("case", f"{path} is not valid TOML: {exc}") from exc
+    return build_case(data, source=str(path), name=path.stem)
+
+
+def with_overrides(case: Case, section: str, **changes) -> Case:
+    """A copy of ``case`` with validated changes in one section."""
+    data = case.to_dict()
+    data["case"] = {"name": data.pop("name")}
+    for sec in SCHEMA:
+        for key, val in list(data[sec].items()):
+            if isinstance(val, tuple):
+                data[sec][key] = list(val)
+    data[section].update(changes)
+    return build_case(data, source=case.source)

@@ -1,0 +1,194 @@
+"""The fibre stage: the paper's release experiment in a flow, per population.
+
+Fibres are released at rest at ``x* = release_x_star`` from ``spanwise_positions``
+positions ``y0* = y0 / (h(x0)/2)`` between the axis (0) and ``1 - wall_margin``,
+times ``orientations`` angles ``alpha0 = -90 + 180 k / n`` deg, and tracked until
+their centre reaches ``x* = x_end_star``. A fibre whose sphere touches a wall is
+stopped and counted as ``wall_contact``. One population per (length, stiffness).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fibre_core import FibreProperties, release, simulate
+from fibre_core.fibres import REACHED, STATUS_NAMES, WALL_CONTACT
+from fibre_core.integrate import joint_angles
+from fibre_core.orientation import fit_gaussian, fopd, histogram_anisotropy, in_plane_angle
+from geometry.contraction import Contraction
+
+from .config import Case, ConfigError
+
+#: Fluid density of water (kg/m^3): mu = rho nu for the drag law.
+WATER_DENSITY = 998.2
+#: How many times the bulk transit time a population may take before it is declared stuck.
+TIME_FACTOR = 8.0
+FOPD_BINS = 18
+MAX_VTK_FRAMES = 120
+
+
+def population_name(length: float, stiffness) -> str:
+    kind = "rigid" if stiffness == "rigid" else "flexible"
+    return f"L{length * 1e3:g}mm-{kind}"
+
+
+def release_layout(case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """``y0_star (n_pos,)`` and ``alpha0_deg (n_ang,)`` of the release grid."""
+    f = case.fibres
+    y0 = np.linspace(0.0, 1.0 - f.wall_margin, f.spanwise_positions)
+    a0 = -90.0 + 180.0 * np.arange(f.orientations) / f.orientations
+    return y0, a0
+
+
+def check_release(case: Case) -> None:
+    """Reject releases outside the channel before any tracking (ConfigError)."""
+    geom = Contraction.from_case(case.geometry)
+    f = case.fibres
+    x0 = f.release_x_star * geom.length
+    half = 0.5 * float(geom.height(x0))
+    y0, a0 = release_layout(case)
+    for length in f.lengths:
+        # the straight fibre's end must lie in the fluid at every release
+        reach = np.abs(y0[:, None] * half) + 0.5 * length * np.abs(np.sin(np.radians(a0)))[None, :]
+        if (reach + 0.5 * f.diameter > half).any():
+            worst = float(reach.max() + 0.5 * f.diameter)
+            raise ConfigError(
+                "fibres.wall_margin",
+                f"fibres of length {length} m released at y0* up to {y0.max():.3f} reach "
+                f"{worst * 1e3:.3f} mm from the axis, beyond the wall at {half * 1e3:.3f} mm; "
+                "increase fibres.wall_margin",
+            )
+
+
+def run_population(case: Case, flow, length: float, stiffness, progress: bool = True):
+    """Release and track one population; returns (table rows, summary, result)."""
+    geom = Contraction.from_case(case.geometry)
+    f = case.fibres
+    props = FibreProperties(f.diameter, f.density, case.flow.viscosity, WATER_DENSITY)
+    x0 = f.release_x_star * geom.length
+    half = 0.5 * float(geom.height(x0))
+    y0s, a0s = release_layout(case)
+    Y, A = np.meshgrid(y0s, a0s, indexing="ij")
+    centres = np.zeros((Y.size, 3))
+    centres[:, 0] = x0
+    centres[:, 1] = Y.ravel() * half
+    state = release(props, centres, np.radians(A.ravel()), length, stiffness)
+    x_end = f.x_end_star * geom.length
+    transit = (x_end - x0) / float(geom.mean_velocity(case.flow.flow_rate, x0))
+    name = population_name(length, stiffness)
+    res = simulate(
+        state,
+        flow,
+        dt=f.dt,
+        t_end=TIME_FACTOR * transit,
+        x_end=x_end,
+        record_interval=f.record_interval,
+        check_walls=True,
+        progress=progress,
+        desc=f"fibres {name}",
+    )
+    st = res.state
+    lost = np.flatnonzero((st.status != REACHED) & (st.status != WALL_CONTACT))
+    if lost.size:
+        raise RuntimeError(
+            f"{name}: {lost.size} fibres neither reached x* = {f.x_end_star} nor touched a wall "
+            f"within {TIME_FACTOR} transit times"
+        )
+    a_out = in_plane_angle(st.end_to_end())
+    bends = np.degrees(joint_angles(st))
+    cen = st.centres()
+    rows = []
+    for k in range(st.n_fibres):
+        rows.append(
+            {
+                "fibre": k,
+                "length": length,
+                "stiffness": "rigid" if stiffness == "rigid" else float(stiffness),
+                "y0_star": float(Y.ravel()[k]),
+                "alpha0_deg": float(A.ravel()[k]),
+                "status": STATUS_NAMES[int(st.status[k])],
+                "alpha_out_deg": float(a_out[k]),
+                "x_star_stop": float(cen[k, 0] / geom.length),
+                "t_stop_s": float(st.t_stop[k]),
+                "max_joint_angle_deg": float(bends[k]),
+            }
+        )
+    tracked = st.status == REACHED
+    summary = {
+        "population": name,
+        "length_m": length,
+        "stiffness": "rigid" if stiffness == "rigid" else float(stiffness),
+        "n_fibres": int(st.n_fibres),
+        "n_tracked": int(tracked.sum()),
+        "n_wall_contact": int((st.status == WALL_CONTACT).sum()),
+        "n_segments": int(st.nseg[0]),
+        "dt_s": f.dt,
+        **res.summary(),
+    }
+    if tracked.sum() >= 2:
+        c, pdf = fopd(a_out[tracked], FOPD_BINS)
+        fit = fit_gaussian(c, pdf)
+        summary.update(
+            {
+                "anisotropy": fit.anisotropy,
+                "anisotropy_histogram": histogram_anisotropy(c, pdf),
+                "fit": fit.as_dict(),
+                "mean_abs_alpha_release_deg": float(np.abs(A.ravel()[tracked]).mean()),
+                "mean_abs_alpha_out_deg": float(np.abs(a_out[tracked]).mean()),
+            }
+        )
+        summary["fopd"] = {"alpha_deg": c.tolist(), "pdf": pdf.tolist()}
+    else:
+        summary.update({"anisotropy": None, "fit": None})
+    return rows, summary, res
+
+
+def _write_population(out: Path, rows, summary, res, case: Case) -> None:
+    from .vtk_out import write_trajectories
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "fibres.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    fo = summary.pop("fopd", None)
+    with open(out / "fopd.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["alpha_deg", "pdf"])
+        if fo:
+            for a, p in zip(fo["alpha_deg"], fo["pdf"], strict=True):
+                w.writerow([f"{a:.6g}", f"{p:.8g}"])
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    h = res.history.arrays()
+    np.savez_compressed(
+        out / "history.npz",
+        times=h["times"],
+        centres=h["centres"],
+        end_to_end=h["end_to_end"],
+        status=h["status"],
+        positions=h["positions"].astype(np.float32),
+    )
+    write_trajectories(out / "vtk", h, res.state.nseg, case.geometry.length, MAX_VTK_FRAMES)
+
+
+def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = True) -> dict:
+    """Every (length, stiffness) population of the case in the flow of ``flow_dir``."""
+    from .foam_io import load_flow
+
+    t0 = time.perf_counter()
+    flow = load_flow(flow_dir / "case")
+    t_load = time.perf_counter() - t0
+    out = {}
+    for length in case.fibres.lengths:
+        for stiffness in case.fibres.bending_stiffness:
+            rows, summary, res = run_population(case, flow, length, stiffness, progress)
+            summary["flow_load_s"] = t_load
+            _write_population(work / summary["population"], rows, summary, res, case)
+            out[summary["population"]] = summary
+    (work / "populations.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out

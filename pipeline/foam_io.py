@@ -1,0 +1,86 @@
+"""Read an OpenFOAM solution into the fibre core's flow object.
+
+The ASCII fields are read directly in double precision: pyvista's OpenFOAM reader
+(used for ParaView-style probing in the tests) returns float32 and VTK's component
+order for symmetric tensors (xx, yy, zz, xy, yz, xz), while the files keep OpenFOAM's
+(xx, xy, xz, yy, yz, zz), which is what is returned here. Cell centroids come from
+OpenFOAM itself (``writeCellCentres``: field ``C``), not from VTK's vertex mean.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fibre_core.interpolate import StructuredFieldFlow, build_dual_grid
+from geometry.patches import INLET, OUTLET, WALLS
+
+
+def read_case(case_dir: Path, time: str | None = None, fields=("U",)) -> dict:
+    """Cell centroids, fields and boundary faces of the latest (or given) time.
+
+    Read from the ASCII files in double precision (pyvista's OpenFOAM reader returns
+    float32, which loses digits). Returns a dict with ``centres (n, 3)``, ``cells``
+    (name -> array), ``walls``, ``inlet``, ``outlet`` (each ``(face_centres, {name:
+    values})``) and ``points`` (mesh nodes).
+    """
+    from foam_cases.foamfile import (
+        patch_sizes,
+        read_boundary_values,
+        read_internal_field,
+        read_points,
+    )
+    from foam_cases.solve import latest_time
+
+    case_dir = Path(case_dir)
+    tdir = case_dir / (time or latest_time(case_dir))
+    if not (tdir / "C").is_file():
+        raise FileNotFoundError(f"{tdir}: no cell-centre field C (run writeCellCentres)")
+    missing = [f for f in fields if not (tdir / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{tdir}: fields {missing} not found")
+    sizes = patch_sizes(case_dir)
+    out = {
+        "centres": read_internal_field(tdir / "C"),
+        "cells": {f: read_internal_field(tdir / f) for f in fields},
+        "points": read_points(case_dir),
+    }
+    out["n_cells"] = out["centres"].shape[0]
+    for patch in (WALLS, INLET, OUTLET):
+        n = sizes[patch]
+        centres = read_boundary_values(tdir / "C", patch, n, 3)
+        vals = {}
+        for f in fields:
+            ncomp = out["cells"][f].shape[1] if out["cells"][f].ndim == 2 else 1
+            vals[f] = read_boundary_values(tdir / f, patch, n, ncomp)
+        out[patch] = (centres, vals)
+    return out
+
+
+def node_columns(points: np.ndarray, length_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh node columns x_i (m) and the channel height h_i (m) there."""
+    xr = np.round(points[:, 0] / length_scale, 9)
+    cols, inv = np.unique(xr, return_inverse=True)
+    ymax = np.full(cols.size, -np.inf)
+    ymin = np.full(cols.size, np.inf)
+    np.maximum.at(ymax, inv, points[:, 1])
+    np.minimum.at(ymin, inv, points[:, 1])
+    xs = np.zeros(cols.size)
+    np.add.at(xs, inv, points[:, 0])
+    xs /= np.bincount(inv)
+    return xs, ymax - ymin
+
+
+def load_flow(case_dir: Path, extra_fields=(), time: str | None = None) -> StructuredFieldFlow:
+    """The CFD solution of ``case_dir`` as a :class:`StructuredFieldFlow`."""
+    names = ("U", *extra_fields)
+    data = read_case(case_dir, time, names)
+    pts = data["points"]
+    scale = float(pts[:, 0].max() - pts[:, 0].min())
+    x_nodes, h_nodes = node_columns(pts, scale)
+    grid, values = build_dual_grid(
+        data["centres"], data["cells"], data[WALLS], data[INLET], data[OUTLET], x_nodes, h_nodes
+    )
+    u = values.pop("U")
+    return StructuredFieldFlow(grid, u, values)

@@ -1,0 +1,104 @@
+"""``runs/<case>/report.md``: every figure and table of a run, validation next to the paper."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .config import Case
+
+PAPER = {
+    "re_outlet": 0.97e5,
+    "contraction_ratio": 6.3,
+    "grid": "about 85k cells grid-independent",
+}
+
+
+def _load(path: Path):
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def write_report(case: Case, root: Path) -> Path:
+    lines = [f"# Run report: {case.name}", ""]
+    lines += [
+        f"Case file: `{case.source}`. Resolved config: `case.json`; versions: "
+        "`versions.json`; stage timings: `timings.json`.",
+        "",
+    ]
+    timings = _load(root / "timings.json") or {}
+    if timings:
+        lines += ["| stage | wall time (s) |", "|---|---|"]
+        lines += [f"| {k} | {v:.1f} |" for k, v in timings.items()]
+        lines.append("")
+    mesh = _load(root / "mesh" / "mesh.json")
+    if mesh:
+        lines += [
+            "## Mesh",
+            "",
+            f"{mesh['cells']} hexahedra ({mesh['n_inlet'] + mesh['n_contraction']} along x, "
+            f"{2 * mesh['n_half']} across), wall grading {mesh['wall_grading']}, outlet "
+            f"refinement {mesh['outlet_refinement']}. ParaView: `mesh/channel.vtk`.",
+            "",
+        ]
+    flow = _load(root / "flow" / "summary.json")
+    if flow:
+        re_h = flow["re_outlet_half_height"]
+        lines += [
+            "## Flow",
+            "",
+            f"Model {flow['turbulence_model']}, {flow['iterations']} iterations "
+            f"({flow['convergence']}), {flow['wall_time_s']:.0f} s on {flow['n_procs']} rank(s). "
+            "ParaView: open `flow/case/case.foam` (or `flow/case/VTK/`).",
+            "",
+            "| quantity | this run | paper |",
+            "|---|---|---|",
+            f"| outlet U_max (m/s) | {flow['outlet_umax']:.3f} | - |",
+            f"| U_max / U_mean at outlet | {flow['outlet_umax_over_umean']:.3f} | - |",
+            f"| Re = U_max (h_out/2) / nu | {re_h:.4g} | {PAPER['re_outlet']:.3g} "
+            f"({100 * (re_h / PAPER['re_outlet'] - 1):+.1f}%) |",
+            f"| mass imbalance | {flow['mass_imbalance']:.2e} | - |",
+            f"| peak centreline dU/dx (1/s) | {flow['peak_dudx']:.1f} | - |",
+            "",
+            "The paper's Re 0.97e5 matches the outlet *half*-height (NOTES.md); "
+            "the full-height value is "
+            f"{flow['re_outlet_full_height']:.4g}.",
+            "",
+        ]
+    pops = _load(root / "fibres" / "populations.json")
+    if pops:
+        lines += [
+            "## Fibres",
+            "",
+            "| population | fibres | tracked | wall contact | anisotropy (fit) | "
+            "anisotropy (hist.) | mean abs alpha in -> out (deg) | max joint gap / d | "
+            "wall time (s) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, s in pops.items():
+            an = s.get("anisotropy")
+            ah = s.get("anisotropy_histogram")
+            lines.append(
+                f"| {name} | {s['n_fibres']} | {s['n_tracked']} | {s['n_wall_contact']} | "
+                f"{an if an is None else f'{an:.2f}'} | {ah if ah is None else f'{ah:.2f}'} | "
+                f"{s.get('mean_abs_alpha_release_deg', float('nan')):.1f} -> "
+                f"{s.get('mean_abs_alpha_out_deg', float('nan')):.1f} | "
+                f"{s['max_joint_gap_over_d']:.1e} | {s['wall_time_s']:.1f} |"
+            )
+        lines += [
+            "",
+            "Paper: longer fibres give a more anisotropic FOPD (Fig. 13). "
+            "ParaView: `fibres/<population>/vtk/fibres.pvd` opens with the flow.",
+            "",
+        ]
+    figs = sorted((root / "figures").glob("*.png")) if (root / "figures").is_dir() else []
+    if figs:
+        lines += ["## Figures", ""]
+        for f in figs:
+            rel = os.path.relpath(f, root)
+            lines += [f"### {f.stem}", "", f"![{f.stem}]({rel})", ""]
+    path = root / "report.md"
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+    return path

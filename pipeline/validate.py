@@ -1,0 +1,121 @@
+"""``python -m pipeline validate``: the fibre model against theory (Figs. 8 and 9 analogs)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from fibre_core import theory, validation
+from fibre_core.fibres import FibreProperties
+
+from .figures import plt
+from .runfolder import write_json
+from .vtk_out import write_series
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def shear(out: Path | None) -> list[dict]:
+    rows = validation.shear_orbits()
+    if out is None:
+        return rows
+    _write_rows(out / "shear_periods.csv", rows)
+    n = np.array([r["segments"] for r in rows])
+    nn = np.linspace(1, n.max(), 200)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(n, [r["period_norm"] for r in rows], "o", label="chain of spheres (this model)")
+    ax.plot(
+        nn,
+        theory.jeffery_period_norm(theory.effective_aspect_ratio(nn)),
+        "-",
+        label=r"Jeffery, $a_e=\sqrt{(N^2+1)/2}$ (free-draining chain)",
+    )
+    ax.plot(nn, theory.jeffery_period_norm(nn), "--", label=r"Jeffery ellipsoid, $a_e = N$")
+    ax.plot(
+        nn,
+        theory.jeffery_period_norm(theory.goldsmith_mason_re(nn)),
+        ":",
+        label="Goldsmith & Mason cylinders",
+    )
+    ax.set_xlabel("aspect ratio N = L/d")
+    ax.set_ylabel(r"$T \dot\gamma$")
+    ax.set_title("Rigid fibres in simple shear, cf. paper Fig. 8")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig8_shear_periods.png", dpi=120)
+    plt.close(fig)
+    return rows
+
+
+def extension(out: Path | None) -> list[dict]:
+    rows = validation.extension_angles()
+    if out is not None:
+        _write_rows(out / "extension_angles.csv", rows)
+    return rows
+
+
+def buckling(out: Path | None) -> dict:
+    rows, res = validation.buckling_scan()
+    s_crit = validation.critical_stiffness(rows, 0.5)
+    onset = validation.critical_stiffness(rows, 0.01)
+    props = FibreProperties()
+    result = {
+        "rows": rows,
+        "S_threshold_0p5rad": s_crit,
+        "S_onset_0p01rad": onset,
+        "definition": "S = E I / (mu gamma_dot L^4); N = 40, gamma_dot = 10 1/s",
+    }
+    if out is None:
+        return result
+    _write_rows(out / "buckling_scan.csv", rows)
+    write_json(out / "buckling.json", result)
+    h = res.history.arrays()
+    k = 1  # the second most flexible fibre: buckled but not folded
+    fig, ax = plt.subplots(figsize=(6, 4))
+    picks = np.linspace(0, len(h["times"]) - 1, 8).round().astype(int)
+    for j, i in enumerate(picks):
+        pos = h["positions"][i, k] / props.diameter
+        ax.plot(pos[:, 0] + 50 * j, pos[:, 1], "-", lw=1.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / d (snapshots offset)")
+    ax.set_ylabel("y / d")
+    ax.set_title(f"Flexible fibre in shear, S = {rows[k]['S']:.2g}, cf. paper Fig. 9", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "fig9_flexible_shear.png", dpi=120)
+    plt.close(fig)
+    nseg = res.state.nseg
+    write_series(
+        out / "vtk",
+        "flexible_shear",
+        h["times"],
+        h["positions"],
+        nseg,
+        lambda i: {"S": np.array([r["S"] for r in rows])},
+        100,
+    )
+    return result
+
+
+def run(kind: str, as_json: bool, root: Path) -> object:
+    kinds = ("shear", "extension", "buckling") if kind == "all" else (kind,)
+    results = {}
+    for k in kinds:
+        out = None
+        if not as_json:
+            out = root / "validation" / k
+            out.mkdir(parents=True, exist_ok=True)
+        results[k] = {"shear": shear, "extension": extension, "buckling": buckling}[k](out)
+        if out is not None:
+            print(out)
+    if as_json:
+        print(json.dumps(results[kinds[0]] if len(kinds) == 1 else results))
+    return results

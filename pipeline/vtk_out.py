@@ -1,0 +1,65 @@
+"""VTK output for ParaView: fibre shapes over time as polylines in a ``.pvd`` series."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _polylines(pos: np.ndarray, nseg: np.ndarray, cell_data: dict):
+    import pyvista as pv
+
+    pts = []
+    lines = []
+    start = 0
+    for f in range(pos.shape[0]):  # output only, once per frame
+        n = int(nseg[f])
+        pts.append(pos[f, :n])
+        lines.append(np.concatenate([[n], np.arange(start, start + n)]))
+        start += n
+    mesh = pv.PolyData(np.concatenate(pts), lines=np.concatenate(lines))
+    for k, v in cell_data.items():
+        mesh.cell_data[k] = v
+    return mesh
+
+
+def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
+    body = "\n".join(
+        f'    <DataSet timestep="{t:.9g}" group="" part="0" file="{f}"/>' for t, f in entries
+    )
+    path.write_text(
+        '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+        f"{body}\n  </Collection>\n</VTKFile>\n"
+    )
+
+
+def write_series(out_dir: Path, name: str, times, positions, nseg, cell_data_fn, max_frames: int):
+    """Write ``name_XXXX.vtp`` frames and ``name.pvd``; returns the pvd path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    idx = np.unique(np.linspace(0, len(times) - 1, min(max_frames, len(times))).round().astype(int))
+    entries = []
+    for k, i in enumerate(idx):
+        mesh = _polylines(positions[i], nseg, cell_data_fn(i))
+        fname = f"{name}_{k:04d}.vtp"
+        mesh.save(out_dir / fname)
+        entries.append((float(times[i]), fname))
+    pvd = out_dir / f"{name}.pvd"
+    write_pvd(pvd, entries)
+    return pvd
+
+
+def write_trajectories(out_dir: Path, hist: dict, nseg, length_scale: float, max_frames: int):
+    """Fibre shapes of a population over time (status and angle per fibre)."""
+    from fibre_core.orientation import in_plane_angle
+
+    def data(i):
+        return {
+            "fibre": np.arange(len(nseg)),
+            "status": hist["status"][i].astype(np.int32),
+            "alpha_deg": in_plane_angle(hist["end_to_end"][i]),
+            "x_star": hist["centres"][i][:, 0] / length_scale,
+        }
+
+    return write_series(out_dir, "fibres", hist["times"], hist["positions"], nseg, data, max_frames)

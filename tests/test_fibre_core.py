@@ -1,0 +1,270 @@
+"""The chain-of-spheres model against analytic results."""
+
+import numpy as np
+import pytest
+
+from fibre_core import (
+    ContractionFlow,
+    FibreProperties,
+    InstabilityError,
+    planar_extension,
+    release,
+    simple_shear,
+    simulate,
+    theory,
+    uniform_flow,
+    validation,
+)
+from fibre_core.drag import MORSI_ALEXANDER, drag_coefficient, drag_factor
+from fibre_core.flows import FlowError, LinearFlow
+from fibre_core.integrate import joint_angles
+
+
+# ---------------------------------------------------------------- drag law
+def test_stokes_limit_and_table_continuity():
+    assert drag_factor(1e-3) == 1.0
+    assert drag_factor(0.05) == 1.0
+    # the piecewise fit is continuous to within 3% at every range boundary
+    for re in MORSI_ALEXANDER[:-1, 0]:
+        lo, hi = drag_coefficient(np.array([re * (1 - 1e-9), re * (1 + 1e-9)]))
+        assert abs(lo / hi - 1) < 0.03, re
+    # textbook values of C_D for a sphere
+    assert drag_coefficient(np.array([1000.0]))[0] == pytest.approx(0.47, abs=0.03)
+    assert drag_coefficient(np.array([1.0]))[0] == pytest.approx(26.5, rel=0.02)
+
+
+# ---------------------------------------------------------------- Jeffery orbits
+@pytest.fixture(scope="module")
+def shear_rows():
+    return validation.shear_orbits(segments=tuple(range(2, 41, 2)))
+
+
+def test_jeffery_period_rigid_chains(shear_rows):
+    for r in shear_rows:
+        assert abs(r["rel_error"]) < 1e-3, r
+    # the comparison discriminates: Jeffery with a_e = N is off by far more than that
+    for r in shear_rows:
+        wrong = theory.jeffery_period_norm(r["segments"])
+        assert abs(r["period_norm"] / wrong - 1) > 0.05
+
+
+def test_jeffery_phase_rigid(shear_rows):
+    for r in shear_rows:
+        assert r["phase_error_rad"] < 2e-3, r
+
+
+def test_effective_aspect_ratio_limits():
+    assert theory.effective_aspect_ratio(1) == pytest.approx(1.0)
+    assert theory.jeffery_period_norm(1.0) == pytest.approx(4 * np.pi)  # a sphere turns at rate/2
+    n = np.array([10, 40])
+    lam = theory.shape_factor(n)
+    r = theory.effective_aspect_ratio(n)
+    np.testing.assert_allclose(lam, (r**2 - 1) / (r**2 + 1))
+
+
+def test_single_sphere_spins_with_vorticity():
+    props = FibreProperties()
+    st = release(props, np.zeros((1, 3)), 0.0, props.diameter, "rigid")
+    simulate(st, simple_shear(10.0), dt=1e-3, t_end=0.5)
+    assert st.r_omega[0, 2] == pytest.approx(-5.0, rel=1e-6)
+
+
+def test_first_order_convergence_in_dt():
+    """The period hides first-order errors; the phase at a fixed time shows them."""
+    errs = [validation.shear_phase_error(20, dtr) for dtr in (8e-3, 4e-3, 2e-3)]
+    # error = c dt + (dt-independent inertia offset): successive differences halve
+    order = np.log2((errs[0] - errs[1]) / (errs[1] - errs[2]))
+    assert 0.8 < order < 1.2, errs
+    assert abs(errs[-1]) < 1e-4
+
+
+def test_stiff_flexible_chain_matches_rigid_mode():
+    rigid = validation.shear_orbits(segments=(5, 20), stiffness="rigid")
+    flexi = validation.shear_orbits(segments=(5, 20), stiffness=1e-9)
+    for a, b in zip(rigid, flexi, strict=True):
+        assert b["period_norm"] == pytest.approx(a["period_norm"], rel=1e-5)
+        assert b["max_joint_gap_over_d"] < 1e-6
+
+
+# ---------------------------------------------------------------- planar extension
+@pytest.mark.parametrize("stiffness", ["rigid", 1e-9])
+def test_planar_extension_follows_jeffery(stiffness):
+    rows = validation.extension_angles(stiffness=stiffness)
+    for r in rows:
+        assert abs(r["alpha_deg"] - r["alpha_theory_deg"]) < 0.1, r
+    # discriminating: with lambda = 1 (infinitely thin) the short chains' angles differ visibly
+    short = [r for r in rows if r["segments"] == 5]
+    diff = [
+        abs(
+            np.degrees(
+                theory.jeffery_angle_extension(r["strain"], 1.0, np.radians(r["alpha0_deg"]))
+            )
+            - r["alpha_theory_deg"]
+        )
+        for r in short
+    ]
+    assert max(diff) > 1.0
+
+
+# ---------------------------------------------------------------- flexible chains
+def test_buckling_threshold():
+    rows, res = validation.buckling_scan(stiffness_values=(1e-4, 3e-4, 1e-2, 1.0))
+    by_s = {r["S"]: r["max_joint_angle_rad"] for r in rows}
+    assert by_s[1e-4] > 0.5  # flexible: buckles during the flip
+    assert by_s[1.0] < 0.01 and by_s[1e-2] < 0.01  # stiff: stays straight
+    assert res.max_joint_gap / FibreProperties().diameter < 1e-6  # inextensible over the flip
+
+
+def test_inextensible_over_a_full_orbit():
+    props = FibreProperties()
+    n = 20
+    ei = 0.01 * props.mu * 10.0 * (n * props.diameter) ** 4  # S = 0.01
+    st = release(props, np.zeros((1, 3)), np.pi / 2 - 0.05, n * props.diameter, ei)
+    period = theory.jeffery_period_norm(theory.effective_aspect_ratio(n)) / 10.0
+    res = simulate(st, simple_shear(10.0), dt=2e-4, t_end=period, record_interval=period / 50)
+    assert res.max_joint_gap < 1e-6 * props.diameter
+    assert res.max_joint_defect < 1e-3 * props.diameter
+
+
+def test_bend_decays_in_still_fluid_even_when_stiff():
+    """Implicit bending: a bent chain relaxes, monotonically, at any stiffness and dt."""
+    props = FibreProperties()
+    n = 10
+    for ei in (1e-15, 1e-12, 1e-9):
+        st = release(props, np.zeros((1, 3)), 0.0, n * props.diameter, ei)
+        ang = 0.3 * np.sin(np.linspace(0, np.pi, n))
+        st.f_dir[0] = np.stack([np.cos(ang), np.sin(ang), 0 * ang], axis=1)
+        h = 0.5 * props.diameter
+        z = st.f_dir[0]
+        pos = np.concatenate([[np.zeros(3)], np.cumsum(h * (z[:-1] + z[1:]), axis=0)])
+        st.f_pos[0] = pos - pos.mean(axis=0)
+        a0 = joint_angles(st)[0]
+        prev = a0
+        for _ in range(5):
+            simulate(st, uniform_flow((0.0, 0.0, 0.0)), dt=1e-3, t_end=0.01)
+            a = joint_angles(st)[0]
+            assert np.isfinite(a) and a <= prev * (1 + 1e-9)
+            prev = a
+        assert prev < 0.2 * a0, (ei, a0, prev)
+
+
+# ---------------------------------------------------------------- uniform flow
+@pytest.mark.parametrize("stiffness", ["rigid", 1e-12])
+def test_uniform_flow_translates_without_rotation(stiffness):
+    err, rot = validation.uniform_translation(stiffness=stiffness)
+    assert err < 1e-9
+    assert rot < 1e-7
+
+
+# ---------------------------------------------------------------- stopping and walls
+def test_stop_conditions_in_contraction():
+    fl = ContractionFlow(0.085, 0.0135, 0.7, 0.024, 0.12)
+    props = FibreProperties()
+    x0 = 0.4
+    half = 0.5 * float(fl.height(np.array([x0]))[0])
+    centres = np.array([[x0, 0.0, 0.0], [x0, half - 0.6e-3, 0.0]])
+    st = release(props, centres, np.array([0.3, np.pi / 2]), 1e-3, "rigid")
+    res = simulate(st, fl, dt=5e-6, t_end=0.5, x_end=0.7, check_walls=True)
+    assert list(st.status) == [1, 2]  # tracked, wall contact
+    assert st.centres()[0, 0] >= 0.7 and st.centres()[0, 0] < 0.7 + 0.1
+    assert np.isfinite(st.t_stop).all() and res.time < 0.5
+
+
+def test_contraction_flow_is_ideal():
+    fl = ContractionFlow(0.085, 0.0135, 0.7, 0.024, 0.12)
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.01, 0.69, 500)
+    y = rng.uniform(-0.5, 0.5, 500) * fl.height(x)
+    pts = np.stack([x, y, 0 * x], axis=1)
+    u, g = fl.evaluate(pts)
+    np.testing.assert_allclose(np.trace(g, axis1=1, axis2=2), 0, atol=1e-9)  # divergence-free
+    np.testing.assert_allclose(g[:, 0, 1], g[:, 1, 0], atol=1e-12)  # irrotational
+    # finite differences agree with the analytic gradient
+    eps = 1e-7
+    for j in range(2):
+        dp = np.zeros(3)
+        dp[j] = eps
+        du = (fl.evaluate(pts + dp)[0] - fl.evaluate(pts - dp)[0]) / (2 * eps)
+        np.testing.assert_allclose(du[:, :2], g[:, :2, j], rtol=1e-5, atol=1e-6)
+    # flow rate through sections and slip at the walls
+    for xs in (0.1, 0.4, 0.7):
+        h = float(fl.height(np.array([xs]))[0])
+        yy = np.linspace(-h / 2, h / 2, 4001)
+        uu = fl.evaluate(np.stack([np.full_like(yy, xs), yy, 0 * yy], axis=1))[0][:, 0]
+        q = np.trapezoid(uu, yy) * 0.12
+        assert q == pytest.approx(0.024, rel=1e-3)
+    wall = np.array([[0.3, 0.5 * float(fl.height(np.array([0.3]))[0]), 0.0]])
+    uw = fl.evaluate(wall)[0][0]
+    slope = (0.0135 - 0.085) / 0.7 / 2
+    normal = np.array([-slope, 1.0]) / np.hypot(slope, 1.0)
+    assert abs(uw[:2] @ normal) < 1e-12 * np.linalg.norm(uw)
+
+
+def test_ideal_contraction_orientation_law_per_fibre():
+    """Without inertia a rigid chain on a streamline of the sink flow follows
+    tan(beta) = tan(beta0) (r1/r0)^(2 lambda), beta from the local streamline."""
+    fl = ContractionFlow(0.085, 0.0135, 0.7, 0.024, 0.12)
+    props = FibreProperties(density=1.0)  # Stokes number ~ 1e-6
+    x0 = 0.4
+    half = 0.5 * float(fl.height(np.array([x0]))[0])
+    y0 = np.repeat(np.linspace(0.0, 0.6, 4) * half, 9)
+    a0 = np.tile(np.radians(np.linspace(-80, 80, 9)), 4)
+    centres = np.stack([np.full_like(y0, x0), y0, 0 * y0], axis=1)
+    st = release(props, centres, a0, 1e-3, "rigid")
+    simulate(st, fl, dt=4e-6, t_end=0.2, x_end=0.7)
+    cen, e = st.centres(), st.end_to_end()
+
+    def streamline_angle(c):
+        return np.arctan2(-c[:, 1], fl.apex - c[:, 0])
+
+    def fold(a):
+        return (a + np.pi / 2) % np.pi - np.pi / 2
+
+    b0 = fold(a0 - streamline_angle(centres))
+    b1 = fold(np.arctan2(e[:, 1], e[:, 0]) - streamline_angle(cen))
+    r0 = np.hypot(centres[:, 0] - fl.apex, centres[:, 1])
+    r1 = np.hypot(cen[:, 0] - fl.apex, cen[:, 1])
+    pred = np.arctan(np.tan(b0) * (r1 / r0) ** (2 * theory.shape_factor(40)))
+    err = np.degrees(np.abs(fold(b1 - pred)))
+    assert err.max() < 0.05
+    assert np.abs(np.degrees(b1)).mean() < 0.5 * np.abs(np.degrees(b0)).mean()  # aligned
+
+
+# ---------------------------------------------------------------- bad input
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="diameter"):
+        FibreProperties(diameter=0.0)
+    props = FibreProperties()
+    with pytest.raises(ValueError, match="shorter than one segment"):
+        release(props, np.zeros((1, 3)), 0.0, 1e-6, "rigid")
+    with pytest.raises(ValueError, match="positive"):
+        release(props, np.zeros((1, 3)), 0.0, -1e-3, "rigid")
+    st = release(props, np.zeros((1, 3)), 0.0, 1e-3, "rigid")
+    with pytest.raises(ValueError, match="dt"):
+        simulate(st, simple_shear(1.0), dt=0.0, t_end=1.0)
+    with pytest.raises(ValueError, match="E\\*I"):
+        release(props, np.zeros((1, 3)), 0.0, 1e-3, -1.0)
+
+
+def test_nan_in_flow_is_reported():
+    nan_flow = LinearFlow(gradient=((np.nan, 0, 0), (0, 0, 0), (0, 0, 0)), name="broken")
+    st = release(FibreProperties(), np.zeros((1, 3)), 0.0, 1e-3, "rigid")
+    with pytest.raises(FlowError, match="broken"):
+        simulate(st, nan_flow, dt=1e-5, t_end=1e-3)
+
+
+@pytest.mark.parametrize("stiffness", ["rigid", 1e-13])
+def test_too_large_dt_is_detected_and_named(stiffness):
+    st = release(FibreProperties(), np.zeros((2, 3)), 0.5, 1e-3, stiffness)
+    with pytest.raises(InstabilityError, match=r"dt = 0\.001 s .*use dt <= ") as exc:
+        simulate(st, simple_shear(5000.0), dt=1e-3, t_end=0.1)
+    safe = float(str(exc.value).rsplit("<=", 1)[1].split()[0])
+    st = release(FibreProperties(), np.zeros((2, 3)), 0.5, 1e-3, stiffness)
+    simulate(st, simple_shear(5000.0), dt=safe, t_end=20 * safe)  # the suggested dt runs
+    assert np.isfinite(st.centres()).all()
+
+
+def test_extension_flow_helpers():
+    u, g = planar_extension(2.0).evaluate(np.array([[1.0, 1.0, 0.0]]))
+    np.testing.assert_allclose(u[0], [2.0, -2.0, 0.0])
+    assert np.trace(g[0]) == 0

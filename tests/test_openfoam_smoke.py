@@ -1,0 +1,247 @@
+"""The whole chain on the coarse mesh through real OpenFOAM (never mocked)."""
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fibre_core.orientation import in_plane_angle
+from foam_cases.foamfile import (
+    format_list,
+    patch_sizes,
+    read_boundary_values,
+    read_internal_field,
+)
+from foam_cases.solve import OpenFOAMError, require_openfoam
+from geometry.contraction import Contraction
+from pipeline.cli import main
+from pipeline.config import load_case
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "cases" / "smoke.toml"
+
+pytestmark = pytest.mark.openfoam
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "--runs",
+            str(runs),
+            "run",
+            "--case",
+            str(SMOKE),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return runs / "smoke", proc
+
+
+def test_flow_converged_and_conserves_mass(smoke_run):
+    root, _ = smoke_run
+    s = json.loads((root / "flow" / "summary.json").read_text())
+    case = load_case(SMOKE)
+    assert s["converged"] is True
+    assert s["turbulence_model"] == "LRR"
+    assert s["mass_imbalance"] < 1e-3
+    u_mean = case.flow.flow_rate / (case.geometry.outlet_height * case.geometry.span)
+    assert 1.0 <= s["outlet_umax"] / u_mean <= 1.3
+    assert s["re_outlet_half_height"] == pytest.approx(
+        s["outlet_umax"] * case.geometry.outlet_height / 2 / case.flow.viscosity
+    )
+    for key in ("iterations", "cells", "wall_time_s"):
+        assert s[key] > 0
+    assert s["check_mesh"]["check_mesh_ok"]
+
+
+def test_flow_outputs_for_paraview_and_figures(smoke_run):
+    root, _ = smoke_run
+    case_dir = root / "flow" / "case"
+    assert (case_dir / "case.foam").is_file()
+    assert any((case_dir / "VTK").rglob("*.vtk")) or any((case_dir / "VTK").rglob("*.vtu"))
+    latest = max(
+        (d for d in case_dir.iterdir() if d.name.replace(".", "").isdigit()),
+        key=lambda d: float(d.name),
+    )
+    assert (latest / "grad(U)").is_file() and (latest / "R").is_file()
+    with open(root / "flow" / "centreline.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["x_star", "u", "dudx", "u_norm", "dudx_norm"]
+    u = np.array([float(r["u"]) for r in rows])
+    x = np.array([float(r["x_star"]) for r in rows])
+    assert np.all(np.diff(u[x > 0.05]) > -1e-6 * u.max())  # the flow accelerates
+    with open(root / "flow" / "profiles.csv") as fh:
+        assert list(next(csv.reader(fh))) == ["x_star", "y_star", "u_star"]
+    for name in ("fig10_centreline.png", "fig11_profiles.png", "fig13_fopd.png"):
+        assert (root / "figures" / name).stat().st_size > 1000
+    assert (root / "report.md").read_text().count("![") >= 3
+
+
+def test_every_fibre_accounted_for_and_aligned(smoke_run):
+    root, _ = smoke_run
+    pops = json.loads((root / "fibres" / "populations.json").read_text())
+    assert set(pops) == {"L1mm-rigid", "L2mm-rigid"}
+    for name, s in pops.items():
+        with open(root / "fibres" / name / "fibres.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        assert len(rows) == s["n_fibres"] == 198
+        assert {r["status"] for r in rows} <= {"tracked", "wall_contact"}
+        assert s["n_tracked"] + s["n_wall_contact"] == s["n_fibres"]
+        tracked = [r for r in rows if r["status"] == "tracked"]
+        a0 = np.abs([float(r["alpha0_deg"]) for r in tracked])
+        a1 = np.abs([float(r["alpha_out_deg"]) for r in tracked])
+        assert a1.mean() < 0.5 * a0.mean()  # more aligned with x at the outlet
+        with open(root / "fibres" / name / "fopd.csv") as fh:
+            f = list(csv.DictReader(fh))
+        pdf = np.array([float(r["pdf"]) for r in f])
+        assert np.sum(pdf) * 180 / len(pdf) == pytest.approx(1.0)
+        for key in ("anisotropy", "fit", "wall_time_s", "n_wall_contact"):
+            assert key in s
+        assert (root / "fibres" / name / "vtk" / "fibres.pvd").is_file()
+        assert s["max_joint_gap_over_d"] < 1e-6
+
+
+def test_rerun_is_cached(smoke_run):
+    root, _ = smoke_run
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "--runs",
+            str(root.parent),
+            "run",
+            "--case",
+            str(SMOKE),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0
+    for stage in ("mesh", "flow", "fibres"):
+        assert f"{stage}: up to date" in proc.stderr
+
+
+def test_cfd_interpolator_exact_for_a_linear_field_on_the_real_mesh(smoke_run, tmp_path):
+    """Write a linear U onto the OpenFOAM mesh (cells and boundary faces), read it back
+    through pyvista and the dual grid: reproduced to round-off, gradient included."""
+    from pipeline.foam_io import load_flow
+
+    root, _ = smoke_run
+    src = root / "flow" / "case"
+    case_dir = tmp_path / "case"
+    shutil.copytree(src / "constant", case_dir / "constant")
+    shutil.copytree(src / "system", case_dir / "system")
+    latest = max(
+        (d for d in src.iterdir() if d.name.replace(".", "").isdigit()), key=lambda d: float(d.name)
+    )
+    t = case_dir / "5"
+    t.mkdir()
+    shutil.copy2(latest / "C", t / "C")
+    a = np.array([2.0, 0.3, 0.0])
+    b = np.array([[20.0, -4.0, 0.0], [3.0, -20.0, 0.0], [0.0, 0.0, 0.0]])
+
+    def lin(p):
+        return a + p @ b.T
+
+    cells = read_internal_field(t / "C")
+    patches = {}
+    for patch in ("inlet", "outlet", "walls"):
+        n = patch_sizes(case_dir)[patch]
+        patches[patch] = lin(read_boundary_values(t / "C", patch, n, 3))
+    bf = "\n".join(
+        f"    {p}\n    {{\n        type fixedValue;\n"
+        f"        value {format_list(v, 'vector')};\n    }}"
+        for p, v in patches.items()
+    )
+    (t / "U").write_text(
+        "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class volVectorField;\n"
+        "    object U;\n}\ndimensions [0 1 -1 0 0 0 0];\n"
+        f"internalField {format_list(lin(cells), 'vector')};\n"
+        f"boundaryField\n{{\n{bf}\n    frontAndBack\n    {{\n        type empty;\n    }}\n}}\n"
+    )
+    flow = load_flow(case_dir)
+    geom = Contraction()
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-geom.inlet_section, geom.length, 5000)
+    y = rng.uniform(-0.4995, 0.4995, x.size) * geom.height(x)
+    pts = np.stack([x, y, np.full_like(x, 5e-4)], axis=1)
+    u, g = flow.evaluate(pts)
+    exact = lin(pts)
+    assert np.abs(u - exact).max() < 1e-9 * np.abs(exact).max()
+    np.testing.assert_allclose(g, np.broadcast_to(b, g.shape), atol=1e-6)
+
+
+def test_cfd_field_interpolation_matches_vtk_probe(smoke_run):
+    """In the interior the interpolator agrees with VTK's probe of the point data."""
+    import pyvista as pv
+
+    from pipeline.foam_io import load_flow
+
+    root, _ = smoke_run
+    case_dir = root / "flow" / "case"
+    flow = load_flow(case_dir)
+    reader = pv.OpenFOAMReader(str(case_dir / "case.foam"))
+    reader.set_active_time_value(reader.time_values[-1])
+    mesh = reader.read()["internalMesh"]
+    geom = Contraction()
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0.05, 0.65, 2000)
+    y = rng.uniform(-0.3, 0.3, x.size) * geom.height(x)
+    pts = np.stack([x, y, np.full_like(x, 5e-4)], axis=1)
+    probe = pv.PolyData(pts).sample(mesh)
+    up = np.asarray(probe.point_data["U"])
+    u, _ = flow.evaluate(pts)
+    rel = np.linalg.norm(u - up, axis=1) / np.linalg.norm(up, axis=1)
+    assert np.median(rel) < 0.01
+    assert np.quantile(rel, 0.95) < 0.03
+
+
+def test_unconverged_flow_fails_the_stage(tmp_path):
+    case = tmp_path / "short.toml"
+    case.write_text(
+        SMOKE.read_text()
+        .replace("max_iterations = 1500", "max_iterations = 12")
+        .replace('name = "smoke"', 'name = "short"')
+    )
+    code = main(["--runs", str(tmp_path), "flow", "--case", str(case), "--quiet"])
+    assert code == 1
+    assert not (tmp_path / "short" / "flow").exists()
+    assert (tmp_path / "short" / "flow.failed" / "case" / "log.LRR").is_file()
+
+
+def test_missing_openfoam_is_reported(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(OpenFOAMError, match="apt-get install -y openfoam"):
+        require_openfoam()
+
+
+def test_fibre_release_outside_channel_is_rejected_before_tracking(tmp_path, capsys):
+    case = tmp_path / "wide.toml"
+    text = SMOKE.read_text().replace('name = "smoke"', 'name = "wide"')
+    case.write_text(text.replace("dt = 4.0e-6", "dt = 4.0e-6\nwall_margin = 0.0"))
+    code = main(["--runs", str(tmp_path), "fibres", "--case", str(case), "--quiet"])
+    assert code == 2
+    assert "fibres.wall_margin" in capsys.readouterr().err
+    assert not (tmp_path / "wide" / "mesh").exists()  # nothing expensive started
+
+
+def test_alpha_helper_folds_angles():
+    v = np.array([[1, 0, 0], [0, 1, 0], [-1, -1, 0], [-1, 1, 0]], float)
+    np.testing.assert_allclose(in_plane_angle(v), [0, 90, 45, -45])
