@@ -106,6 +106,7 @@ def simulate(
     check_walls: bool = False,
     progress: bool = False,
     desc: str = "fibre steps",
+    expected_steps: int | None = None,
 ) -> Result:
     """Advance ``state`` in place until ``t_end`` or until every fibre has stopped.
 
@@ -121,6 +122,8 @@ def simulate(
         A fibre whose centre passes ``x = x_end`` (m) stops with status ``REACHED``.
     record_interval : float, optional
         Snapshot interval (s); default: only the first and last states.
+    expected_steps : int, optional
+        Length of the progress bar when fibres stop long before ``t_end``.
     check_walls : bool
         Stop a fibre with ``WALL_CONTACT`` when one of its spheres leaves the fluid.
     """
@@ -148,7 +151,13 @@ def simulate(
     flow_time = step_time = 0.0
     seg_steps = 0
     t_start = time.perf_counter()
-    bar = tqdm(total=n_steps, desc=desc, disable=not progress, mininterval=0.5, unit="step")
+    bar = tqdm(
+        total=min(n_steps, expected_steps or n_steps),
+        desc=desc,
+        disable=not progress,
+        mininterval=0.5,
+        unit="step",
+    )
     step = 0
     for step in range(1, n_steps + 1):
         active = state.status == ACTIVE
@@ -256,6 +265,7 @@ def simulate(
                 max_gap = max(max_gap, float(gaps.max()))
         if step % 200 == 0:
             bar.update(200)
+            bar.set_postfix(active=int((state.status == ACTIVE).sum()), refresh=False)
     bar.update(step - bar.n)
     bar.close()
     if fid.size:

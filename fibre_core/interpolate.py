@@ -54,60 +54,122 @@ def _height(xn, hn, x):
 
 
 @njit(cache=True)
-def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, out_g, want_grad):
-    nv = vals.shape[2]
-    for k in range(points.shape[0]):
-        x = min(max(points[k, 0], xcol[0]), xcol[-1])
-        y = points[k, 1]
-        h = _height(xn, hn, x)
-        e = y / h
-        i = _search(xcol, x)
-        j = _search(ecol, e)
-        x00, y00 = px[i, j], py[i, j]
-        x10, y10 = px[i + 1, j], py[i + 1, j]
-        x01, y01 = px[i, j + 1], py[i, j + 1]
-        x11, y11 = px[i + 1, j + 1], py[i + 1, j + 1]
-        s = (x - xcol[i]) / (xcol[i + 1] - xcol[i])
-        t = (e - ecol[j]) / (ecol[j + 1] - ecol[j])
-        jxs = jxt = jys = jyt = 0.0
-        for _ in range(6):
-            xs = (1 - s) * (1 - t) * x00 + s * (1 - t) * x10 + (1 - s) * t * x01 + s * t * x11
-            ys = (1 - s) * (1 - t) * y00 + s * (1 - t) * y10 + (1 - s) * t * y01 + s * t * y11
-            jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
-            jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
-            jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
-            jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
-            det = jxs * jyt - jxt * jys
-            rx = x - xs
-            ry = y - ys
-            ds = (jyt * rx - jxt * ry) / det
-            dt = (-jys * rx + jxs * ry) / det
-            s += ds
-            t += dt
-            if abs(ds) + abs(dt) < 1e-14:
-                break
+def _near(arr, v, guess):
+    """Like :func:`_search`, trying ``guess`` and its neighbours first (O(1) when coherent)."""
+    last = arr.shape[0] - 2
+    if 0 <= guess <= last and arr[guess] <= v < arr[guess + 1]:
+        return guess
+    if 0 <= guess < last and arr[guess + 1] <= v < arr[guess + 2]:
+        return guess + 1
+    if 1 <= guess <= last and arr[guess - 1] <= v < arr[guess]:
+        return guess - 1
+    return _search(arr, v)
+
+
+@njit(cache=True, inline="always")
+def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec):
+    """Dual cell (i, j), isoparametric (s, t) and Jacobian of the point (x, y).
+
+    ``gi``, ``gj``: guesses (the cell of the previous call for this point). ``rec``:
+    precomputed reciprocals (see :func:`_reciprocals`).
+    """
+    x = min(max(x, xcol[0]), xcol[-1])
+    i = _near(xcol, x, gi)
+    # the mesh node interval holding x: dual column i spans centroid i-1 .. centroid i
+    m = i - 1 if (i >= 1 and x < xn[i]) else i
+    m = min(max(m, 0), xn.shape[0] - 2)
+    h = hn[m] + (x - xn[m]) * rec[2, m]
+    e = y / h
+    j = _near(ecol, e, gj)
+    s = (x - xcol[i]) * rec[0, i]
+    t = (e - ecol[j]) * rec[1, j]
+    x00, y00 = px[i, j], py[i, j]
+    x10, y10 = px[i + 1, j], py[i + 1, j]
+    x01, y01 = px[i, j + 1], py[i, j + 1]
+    x11, y11 = px[i + 1, j + 1], py[i + 1, j + 1]
+    # Newton on the bilinear map; one step in the tensor-structured interior
+    jxs = jxt = jys = jyt = 0.0
+    for _ in range(8):
         jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
         jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
         jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
         jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
-        det = jxs * jyt - jxt * jys
+        rx = x - ((1 - s) * (1 - t) * x00 + s * (1 - t) * x10 + (1 - s) * t * x01 + s * t * x11)
+        ry = y - ((1 - s) * (1 - t) * y00 + s * (1 - t) * y10 + (1 - s) * t * y01 + s * t * y11)
+        inv = 1.0 / (jxs * jyt - jxt * jys)
+        ds = (jyt * rx - jxt * ry) * inv
+        dt = (-jys * rx + jxs * ry) * inv
+        s += ds
+        t += dt
+        if abs(ds) + abs(dt) < 1e-12:
+            break
+    return i, j, s, t, jxs, jxt, jys, jyt
+
+
+def _reciprocals(xcol, ecol, xn, hn) -> np.ndarray:
+    """``(3, m)``: 1/dx of the dual columns, 1/de of the dual rows, dh/dx of the mesh columns."""
+    m = max(xcol.size, ecol.size, xn.size)
+    rec = np.zeros((3, m))
+    rec[0, : xcol.size - 1] = 1.0 / np.diff(xcol)
+    rec[1, : ecol.size - 1] = 1.0 / np.diff(ecol)
+    rec[2, : xn.size - 1] = np.diff(hn) / np.diff(xn)
+    return rec
+
+
+@njit(cache=True)
+def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec):
+    """Bilinear values ``out_v (n, ncomp)`` of ``vals (nX, nE, ncomp)`` at ``points``."""
+    nv = vals.shape[2]
+    i = j = 0
+    for k in range(points.shape[0]):
+        i, j, s, t, _a, _b, _c, _d = _locate(
+            xcol, ecol, px, py, xn, hn, points[k, 0], points[k, 1], i, j, rec
+        )
         w00 = (1 - s) * (1 - t)
         w10 = s * (1 - t)
         w01 = (1 - s) * t
         w11 = s * t
         for c in range(nv):
-            v00 = vals[i, j, c]
-            v10 = vals[i + 1, j, c]
-            v01 = vals[i, j + 1, c]
-            v11 = vals[i + 1, j + 1, c]
-            out_v[k, c] = w00 * v00 + w10 * v10 + w01 * v01 + w11 * v11
-            if want_grad:
-                dvs = (1 - t) * (v10 - v00) + t * (v11 - v01)
-                dvt = (1 - s) * (v01 - v00) + s * (v11 - v10)
-                # [dv/dx, dv/dy] = [dv/ds, dv/dt] J^-1, J = [[jxs, jxt], [jys, jyt]]
-                out_g[k, c, 0] = (dvs * jyt - dvt * jys) / det
-                out_g[k, c, 1] = (-dvs * jxt + dvt * jxs) / det
-                out_g[k, c, 2] = 0.0
+            out_v[k, c] = (
+                w00 * vals[i, j, c]
+                + w10 * vals[i + 1, j, c]
+                + w01 * vals[i, j + 1, c]
+                + w11 * vals[i + 1, j + 1, c]
+            )
+
+
+@njit(cache=True, fastmath=True)
+def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec):
+    """2D velocity ``u (n, 3)`` and its exact interpolant gradient ``grad (n, 3, 3)``.
+
+    ``hint (>= n, 2)``: the cells found for the same points last time (updated).
+    """
+    for k in range(points.shape[0]):
+        i, j, s, t, jxs, jxt, jys, jyt = _locate(
+            xcol, ecol, px, py, xn, hn, points[k, 0], points[k, 1], hint[k, 0], hint[k, 1], rec
+        )
+        hint[k, 0] = i
+        hint[k, 1] = j
+        inv = 1.0 / (jxs * jyt - jxt * jys)
+        w00 = (1 - s) * (1 - t)
+        w10 = s * (1 - t)
+        w01 = (1 - s) * t
+        w11 = s * t
+        for c in range(2):
+            v00 = uv[i, j, c]
+            v10 = uv[i + 1, j, c]
+            v01 = uv[i, j + 1, c]
+            v11 = uv[i + 1, j + 1, c]
+            u[k, c] = w00 * v00 + w10 * v10 + w01 * v01 + w11 * v11
+            dvs = (1 - t) * (v10 - v00) + t * (v11 - v01)
+            dvt = (1 - s) * (v01 - v00) + s * (v11 - v10)
+            # [dv/dx, dv/dy] = [dv/ds, dv/dt] J^-1, J = [[jxs, jxt], [jys, jyt]]
+            grad[k, c, 0] = (dvs * jyt - dvt * jys) * inv
+            grad[k, c, 1] = (-dvs * jxt + dvt * jxs) * inv
+            grad[k, c, 2] = 0.0
+        u[k, 2] = 0.0
+        for c in range(3):
+            grad[k, 2, c] = 0.0
 
 
 @njit(cache=True)
@@ -168,6 +230,10 @@ class StructuredFieldFlow:
         self.grid = grid
         self._uv = np.ascontiguousarray(velocity[..., :2])
         self.fields = {k: np.ascontiguousarray(v, dtype=float) for k, v in (fields or {}).items()}
+        # cells found at the last call, per point: a starting guess only (fibres move little
+        # between steps, so the search is O(1)); any order of points stays correct
+        self._hint = np.zeros((0, 2), dtype=np.int64)
+        self._rec = _reciprocals(grid.xcol, grid.ecol, grid.x_nodes, grid.h_nodes)
         self.x_min = float(grid.x_nodes[0])
         self.x_max = float(grid.x_nodes[-1])
 
@@ -175,14 +241,25 @@ class StructuredFieldFlow:
         """Velocity ``(n, 3)`` (m/s) and gradient ``(n, 3, 3)`` (1/s) at ``points (n, 3)``."""
         pts = np.ascontiguousarray(points, dtype=float)
         n = pts.shape[0]
-        v = np.empty((n, 2))
-        g2 = np.empty((n, 2, 3))
+        u = np.empty((n, 3))
+        grad = np.empty((n, 3, 3))
         g = self.grid
-        _interp_kernel(pts, g.xcol, g.ecol, g.px, g.py, self._uv, g.x_nodes, g.h_nodes, v, g2, True)
-        u = np.zeros((n, 3))
-        u[:, :2] = v
-        grad = np.zeros((n, 3, 3))
-        grad[:, :2, :] = g2
+        if self._hint.shape[0] < n:
+            self._hint = np.zeros((n, 2), dtype=np.int64)
+        _velocity_kernel(
+            pts,
+            g.xcol,
+            g.ecol,
+            g.px,
+            g.py,
+            self._uv,
+            g.x_nodes,
+            g.h_nodes,
+            u,
+            grad,
+            self._hint,
+            self._rec,
+        )
         return u, grad
 
     def sample(self, name: str, points: np.ndarray) -> np.ndarray:

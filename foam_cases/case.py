@@ -25,6 +25,7 @@ from .foamfile import format_list, internal_field_text
 
 TEMPLATES = Path(__file__).parent / "templates"
 C_MU = 0.09
+R_RESIDUAL_CAP = 1e-2
 
 #: Solver settings per stage: SIMPLEC for both, per the facts found on this build.
 SETTINGS = {
@@ -85,18 +86,21 @@ def write_case(
     end_time: int,
     centres: np.ndarray | None = None,
     inlet_centres: np.ndarray | None = None,
+    start_only: bool = False,
 ) -> None:
     """Write system/, constant/ and 0/ for ``model`` (``stage`` 'eddy' or 'rsm').
 
     ``centres (n, 3)`` (cell centres) give the initial velocity the ideal 1D
     solution ``Q / (h(x) W)``; ``inlet_centres`` place a tabulated inlet profile.
+    ``start_only``: the eddy-viscosity run only starts a Reynolds-stress run, so its
+    tolerances are 10x looser.
     """
     geom = Contraction.from_case(case.geometry)
     fl = case.flow
     u_in = float(geom.mean_velocity(fl.flow_rate, geom.x_min))
     u_out = float(geom.mean_velocity(fl.flow_rate, geom.length))
     turb = inlet_turbulence(u_in, fl.turbulence_intensity, fl.length_scale)
-    tol = fl.residual_tolerance
+    tol = fl.residual_tolerance * (10 if start_only else 1)
     s = SETTINGS[stage]
     vals = {
         "end_time": end_time,
@@ -109,7 +113,9 @@ def write_case(
         "tol_p": tol,
         "tol_u": tol,
         "tol_turb": 10 * tol,
-        "tol_r": 10 * tol,
+        # R residuals stall (about 1e-4 to 1e-3 for Ryy) while U and p converge: they
+        # do not hold the run; convergence is judged on U, p and the monitors.
+        "tol_r": R_RESIDUAL_CAP,
         "n_procs": fl.n_procs,
         "nu": fl.viscosity,
         "model": model,

@@ -91,6 +91,7 @@ def run_population(case: Case, flow, length: float, stiffness, progress: bool = 
         check_walls=True,
         progress=progress,
         desc=f"fibres {name}",
+        expected_steps=int(1.2 * transit / f.dt),
     )
     st = res.state
     lost = np.flatnonzero((st.status != REACHED) & (st.status != WALL_CONTACT))

@@ -92,7 +92,7 @@ def run_flow(case: Case, mesh_dir: Path, work: Path, progress: bool = True) -> d
     rsm = fl.turbulence_model in REYNOLDS_STRESS_MODELS
     eddy_model = "kEpsilon" if rsm else fl.turbulence_model
     eddy_iters = min(EDDY_START_ITERATIONS, fl.max_iterations) if rsm else fl.max_iterations
-    write_case(cdir, case, eddy_model, "eddy", end_time=eddy_iters)
+    write_case(cdir, case, eddy_model, "eddy", end_time=eddy_iters, start_only=rsm)
     mesh_info = foam.import_mesh(mesh_dir / "channel.msh", cdir)
     centres, inlet_centres = foam.cell_centres(cdir)
     write_case(
@@ -103,6 +103,7 @@ def run_flow(case: Case, mesh_dir: Path, work: Path, progress: bool = True) -> d
         end_time=eddy_iters,
         centres=centres,
         inlet_centres=inlet_centres,
+        start_only=rsm,
     )
     stages = []
     res = foam.solve(cdir, eddy_iters, fl.n_procs, label=eddy_model, progress=progress)
@@ -175,7 +176,8 @@ def post_process(case: Case, case_dir: Path, out: Path) -> dict:
     geom = Contraction.from_case(case.geometry)
     flow = load_flow(case_dir)
     L = geom.length
-    x = np.linspace(geom.x_min, L, 801)
+    # every column of cell centres (where the solution lives) plus both ends
+    x = np.concatenate([[geom.x_min], flow.grid.xcol[1:-1], [L]])
     pts = np.zeros((x.size, 3))
     pts[:, 0] = x
     u, grad = flow.evaluate(pts)

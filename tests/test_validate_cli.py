@@ -1,0 +1,36 @@
+"""`python -m pipeline validate`: the contract others build on, and the figure outputs."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args], cwd=cwd, capture_output=True, text=True
+    )
+
+
+def test_shear_json_contract():
+    out = run("validate", "shear", "--json")
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout.strip().splitlines()[-1])
+    assert [r["segments"] for r in rows] == list(range(2, 41, 2))
+    for r in rows:
+        assert abs(r["period_norm"] / r["period_norm_theory"] - 1) < 0.01
+
+
+def test_buckling_writes_figure_vtk_and_threshold(tmp_path):
+    out = run("--runs", str(tmp_path), "validate", "buckling")
+    assert out.returncode == 0, out.stderr
+    folder = Path(out.stdout.strip().splitlines()[-1])
+    assert folder == tmp_path / "validation" / "buckling"
+    assert (folder / "fig9_flexible_shear.png").stat().st_size > 1000
+    assert (folder / "vtk" / "flexible_shear.pvd").is_file()
+    assert len(list((folder / "vtk").glob("*.vtp"))) > 10
+    result = json.loads((folder / "buckling.json").read_text())
+    assert 1e-4 < result["S_threshold_0p5rad"] < 1e-2
+    assert result["S_onset_0p01rad"] >= result["S_threshold_0p5rad"]
