@@ -67,11 +67,12 @@ def _near(arr, v, guess):
 
 
 @njit(cache=True, inline="always")
-def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec):
+def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
     """Dual cell (i, j), isoparametric (s, t) and Jacobian of the point (x, y).
 
     ``gi``, ``gj``: guesses (the cell of the previous call for this point). ``rec``:
-    precomputed reciprocals (see :func:`_reciprocals`).
+    precomputed reciprocals (see :func:`_reciprocals`). ``tensor[i, j]``: the cell's
+    bilinear map is exactly (x, e) -> (x, e h(x)), so (s, t) need no Newton iteration.
     """
     x = min(max(x, xcol[0]), xcol[-1])
     i = _near(xcol, x, gi)
@@ -87,7 +88,13 @@ def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec):
     x10, y10 = px[i + 1, j], py[i + 1, j]
     x01, y01 = px[i, j + 1], py[i, j + 1]
     x11, y11 = px[i + 1, j + 1], py[i + 1, j + 1]
-    # Newton on the bilinear map; one step in the tensor-structured interior
+    if tensor[i, j]:
+        jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
+        jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
+        jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
+        jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
+        return i, j, s, t, jxs, jxt, jys, jyt
+    # Newton on the bilinear map (boundary rows, the column across the inlet kink)
     jxs = jxt = jys = jyt = 0.0
     for _ in range(8):
         jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
@@ -116,14 +123,43 @@ def _reciprocals(xcol, ecol, xn, hn) -> np.ndarray:
     return rec
 
 
+def _tensor_cells(grid: DualGrid) -> np.ndarray:
+    """``(nX-1, nE-1)`` flags: cells whose bilinear map is ``(x, e) -> (x, e h(x))``.
+
+    Checked numerically at two interior points per cell: the isoparametric (s, t)
+    of the mapped point must equal the (x, e) fractions to round-off.
+    """
+    px, py = grid.px, grid.py
+    ok = np.ones((px.shape[0] - 1, px.shape[1] - 1), dtype=np.bool_)
+    for s, t in ((0.3, 0.7), (0.8, 0.15)):
+        x = (
+            (1 - s) * (1 - t) * px[:-1, :-1]
+            + s * (1 - t) * px[1:, :-1]
+            + (1 - s) * t * px[:-1, 1:]
+            + s * t * px[1:, 1:]
+        )
+        y = (
+            (1 - s) * (1 - t) * py[:-1, :-1]
+            + s * (1 - t) * py[1:, :-1]
+            + (1 - s) * t * py[:-1, 1:]
+            + s * t * py[1:, 1:]
+        )
+        xc = grid.xcol
+        s2 = (x - xc[:-1, None]) / np.diff(xc)[:, None]
+        e = y / grid.height(x)
+        t2 = (e - grid.ecol[None, :-1]) / np.diff(grid.ecol)[None, :]
+        ok &= (np.abs(s2 - s) < 1e-9) & (np.abs(t2 - t) < 1e-9)
+    return ok
+
+
 @njit(cache=True)
-def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec):
+def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec, tensor):
     """Bilinear values ``out_v (n, ncomp)`` of ``vals (nX, nE, ncomp)`` at ``points``."""
     nv = vals.shape[2]
     i = j = 0
     for k in range(points.shape[0]):
         i, j, s, t, _a, _b, _c, _d = _locate(
-            xcol, ecol, px, py, xn, hn, points[k, 0], points[k, 1], i, j, rec
+            xcol, ecol, px, py, xn, hn, points[k, 0], points[k, 1], i, j, rec, tensor
         )
         w00 = (1 - s) * (1 - t)
         w10 = s * (1 - t)
@@ -139,14 +175,25 @@ def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec):
 
 
 @njit(cache=True, fastmath=True)
-def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec):
+def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec, tensor):
     """2D velocity ``u (n, 3)`` and its exact interpolant gradient ``grad (n, 3, 3)``.
 
     ``hint (>= n, 2)``: the cells found for the same points last time (updated).
     """
     for k in range(points.shape[0]):
         i, j, s, t, jxs, jxt, jys, jyt = _locate(
-            xcol, ecol, px, py, xn, hn, points[k, 0], points[k, 1], hint[k, 0], hint[k, 1], rec
+            xcol,
+            ecol,
+            px,
+            py,
+            xn,
+            hn,
+            points[k, 0],
+            points[k, 1],
+            hint[k, 0],
+            hint[k, 1],
+            rec,
+            tensor,
         )
         hint[k, 0] = i
         hint[k, 1] = j
@@ -229,11 +276,15 @@ class StructuredFieldFlow:
             raise ValueError("the CFD velocity field contains non-finite values")
         self.grid = grid
         self._uv = np.ascontiguousarray(velocity[..., :2])
+        self._pack = np.ascontiguousarray(
+            np.concatenate([grid.px[..., None], grid.py[..., None], self._uv], axis=2)
+        )
         self.fields = {k: np.ascontiguousarray(v, dtype=float) for k, v in (fields or {}).items()}
         # cells found at the last call, per point: a starting guess only (fibres move little
         # between steps, so the search is O(1)); any order of points stays correct
         self._hint = np.zeros((0, 2), dtype=np.int64)
         self._rec = _reciprocals(grid.xcol, grid.ecol, grid.x_nodes, grid.h_nodes)
+        self._tensor = _tensor_cells(grid)
         self.x_min = float(grid.x_nodes[0])
         self.x_max = float(grid.x_nodes[-1])
 
@@ -246,19 +297,21 @@ class StructuredFieldFlow:
         g = self.grid
         if self._hint.shape[0] < n:
             self._hint = np.zeros((n, 2), dtype=np.int64)
+        pk = self._pack  # px, py, u, v side by side: few cache lines per cell corner pair
         _velocity_kernel(
             pts,
             g.xcol,
             g.ecol,
-            g.px,
-            g.py,
-            self._uv,
+            pk[:, :, 0],
+            pk[:, :, 1],
+            pk[:, :, 2:4],
             g.x_nodes,
             g.h_nodes,
             u,
             grad,
             self._hint,
             self._rec,
+            self._tensor,
         )
         return u, grad
 
