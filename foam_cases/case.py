@@ -87,13 +87,14 @@ def write_case(
     centres: np.ndarray | None = None,
     inlet_centres: np.ndarray | None = None,
     start_only: bool = False,
+    fields: bool = True,
 ) -> None:
     """Write system/, constant/ and 0/ for ``model`` (``stage`` 'eddy' or 'rsm').
 
     ``centres (n, 3)`` (cell centres) give the initial velocity the ideal 1D
     solution ``Q / (h(x) W)``; ``inlet_centres`` place a tabulated inlet profile.
     ``start_only``: the eddy-viscosity run only starts a Reynolds-stress run, so its
-    tolerances are 10x looser.
+    tolerances are 10x looser. ``fields=False`` writes system/ and constant/ only.
     """
     geom = Contraction.from_case(case.geometry)
     fl = case.flow
@@ -130,12 +131,21 @@ def write_case(
         vals["u_internal"] = format_list(np.stack([ux, 0 * ux, 0 * ux], axis=1), "vector")
     else:
         vals["u_internal"] = f"uniform ({u_in} 0 0)"
-    if fl.inlet_profile:
+    if fl.inlet_profile and fields:
         if inlet_centres is None:
             raise ValueError("a tabulated inlet profile needs the inlet face centres")
         y, ustar = read_inlet_profile(fl.inlet_profile, geom.inlet_height)
-        prof = np.interp(inlet_centres[:, 1], y, ustar)
-        prof *= u_in / prof.mean()  # uniform faces across: mean carries the flow rate
+        yc = inlet_centres[:, 1]
+        order = np.argsort(yc)
+        prof = np.interp(yc, y, ustar)
+        # face heights from the centres (faces tile [-h/2, h/2]): the profile carries Q
+        edges = np.empty(yc.size + 1)
+        edges[0] = -0.5 * geom.inlet_height
+        for k, c in enumerate(yc[order]):  # once per case, not in any loop of the solver
+            edges[k + 1] = 2.0 * c - edges[k]
+        heights = np.empty(yc.size)
+        heights[order] = np.diff(edges)
+        prof *= u_in * geom.inlet_height / np.sum(prof * heights)
         vals["u_inlet"] = format_list(np.stack([prof, 0 * prof, 0 * prof], axis=1), "vector")
     else:
         vals["u_inlet"] = f"uniform ({u_in} 0 0)"
@@ -144,7 +154,7 @@ def write_case(
         _fill(TEMPLATES / "system" / name, case_dir / "system" / name, vals)
     for name in ("transportProperties", "turbulenceProperties"):
         _fill(TEMPLATES / "constant" / name, case_dir / "constant" / name, vals)
-    if stage == "eddy":
+    if stage == "eddy" and fields:
         zero = case_dir / "0"
         zero.mkdir(exist_ok=True)
         for name in ("U", "p", "k", "epsilon", "omega", "nut"):

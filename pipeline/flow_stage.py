@@ -92,7 +92,7 @@ def run_flow(case: Case, mesh_dir: Path, work: Path, progress: bool = True) -> d
     rsm = fl.turbulence_model in REYNOLDS_STRESS_MODELS
     eddy_model = "kEpsilon" if rsm else fl.turbulence_model
     eddy_iters = min(EDDY_START_ITERATIONS, fl.max_iterations) if rsm else fl.max_iterations
-    write_case(cdir, case, eddy_model, "eddy", end_time=eddy_iters, start_only=rsm)
+    write_case(cdir, case, eddy_model, "eddy", end_time=eddy_iters, start_only=rsm, fields=False)
     mesh_info = foam.import_mesh(mesh_dir / "channel.msh", cdir)
     centres, inlet_centres = foam.cell_centres(cdir)
     write_case(
