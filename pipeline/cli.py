@@ -117,5 +117,6 @@ def _dispatch(args) -> int:
         if args.command == "run":
             stages.run_fibres(case, rf, force=args.force, progress=progress)
             stages.run_figures(case, rf, force=args.force)
+            stages.run_validation(rf, force=args.force)
         print(write_report(case, rf.root))
     return 0

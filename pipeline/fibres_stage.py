@@ -129,8 +129,14 @@ def run_population(case: Case, flow, length: float, stiffness, progress: bool = 
         "n_wall_contact": int((st.status == WALL_CONTACT).sum()),
         "n_segments": int(st.nseg[0]),
         "dt_s": f.dt,
+        "max_joint_angle_deg": float(bends.max()),
         **res.summary(),
     }
+    if stiffness != "rigid":
+        # bending over viscous forces at the ideal outlet strain rate U_out h'/h_out
+        u_out = float(geom.mean_velocity(case.flow.flow_rate, geom.length))
+        rate = u_out * (geom.inlet_height - geom.outlet_height) / (geom.length * geom.outlet_height)
+        summary["dimensionless_stiffness_outlet"] = float(stiffness / (props.mu * rate * length**4))
     if tracked.sum() >= 2:
         c, pdf = fopd(a_out[tracked], FOPD_BINS)
         fit = fit_gaussian(c, pdf)
@@ -141,6 +147,9 @@ def run_population(case: Case, flow, length: float, stiffness, progress: bool = 
                 "fit": fit.as_dict(),
                 "mean_abs_alpha_release_deg": float(np.abs(A.ravel()[tracked]).mean()),
                 "mean_abs_alpha_out_deg": float(np.abs(a_out[tracked]).mean()),
+                # <cos 2 alpha>: 0 isotropic, 1 all along x; robust where Psi(90) is sparse
+                "order_parameter_release": float(np.cos(2 * np.radians(A.ravel()[tracked])).mean()),
+                "order_parameter_out": float(np.cos(2 * np.radians(a_out[tracked])).mean()),
             }
         )
         summary["fopd"] = {"alpha_deg": c.tolist(), "pdf": pdf.tolist()}

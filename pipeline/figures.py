@@ -159,11 +159,16 @@ def fig14_shapes(fibres_dir: Path, rigid: str, flexible: str, case, out: Path) -
         for label, d, style in (("rigid", dr, "k--"), ("flexible", dfx, "r-")):
             pos = d["positions"][i, k]
             ax.plot(
-                pos[:, 0] / L, pos[:, 1] * 1e3, style, lw=1.2, label=label if i == pick[0] else None
+                pos[:, 0] * 1e3,
+                pos[:, 1] * 1e3,
+                style,
+                lw=1.2,
+                label=label if i == pick[0] else None,
             )
             rows += [(label, float(d["times"][i]), float(p[0]), float(p[1])) for p in pos]
-    ax.set_xlabel(r"$x^*$")
+    ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
+    ax.set_aspect("equal")
     ax.set_title(f"Fibre {k}: flexible vs rigid near the outlet, cf. paper Fig. 14", fontsize=9)
     ax.legend()
     path = out / "fig14_shapes.png"

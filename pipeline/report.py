@@ -71,24 +71,54 @@ def write_report(case: Case, root: Path) -> Path:
             "## Fibres",
             "",
             "| population | fibres | tracked | wall contact | anisotropy (fit) | "
-            "anisotropy (hist.) | mean abs alpha in -> out (deg) | max joint gap / d | "
-            "wall time (s) |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "anisotropy (hist.) | <cos 2 alpha> in -> out | mean abs alpha in -> out (deg) | "
+            "max joint angle (deg) | max joint gap / d | wall time (s) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
+        nan = float("nan")
         for name, s in pops.items():
             an = s.get("anisotropy")
             ah = s.get("anisotropy_histogram")
             lines.append(
                 f"| {name} | {s['n_fibres']} | {s['n_tracked']} | {s['n_wall_contact']} | "
                 f"{an if an is None else f'{an:.2f}'} | {ah if ah is None else f'{ah:.2f}'} | "
-                f"{s.get('mean_abs_alpha_release_deg', float('nan')):.1f} -> "
-                f"{s.get('mean_abs_alpha_out_deg', float('nan')):.1f} | "
+                f"{s.get('order_parameter_release', nan):.3f} -> "
+                f"{s.get('order_parameter_out', nan):.3f} | "
+                f"{s.get('mean_abs_alpha_release_deg', nan):.1f} -> "
+                f"{s.get('mean_abs_alpha_out_deg', nan):.1f} | "
+                f"{s.get('max_joint_angle_deg', 0.0):.2f} | "
                 f"{s['max_joint_gap_over_d']:.1e} | {s['wall_time_s']:.1f} |"
             )
         lines += [
             "",
             "Paper: longer fibres give a more anisotropic FOPD (Fig. 13). "
             "ParaView: `fibres/<population>/vtk/fibres.pvd` opens with the flow.",
+            "",
+        ]
+    val = _load(root / "validation" / "validation.json")
+    if val:
+        lines += [
+            "## Fibre model validation",
+            "",
+            "| check | this model | reference |",
+            "|---|---|---|",
+            f"| Jeffery period, rigid chains N = {val['shear_segments'][0]}..."
+            f"{val['shear_segments'][1]} (Fig. 8) | max rel. error "
+            f"{val['shear_max_rel_error']:.1e} | T gamma_dot = 2 pi (a_e + 1/a_e), "
+            "a_e = sqrt((N^2+1)/2); the paper: 'very good agreement' |",
+            f"| Jeffery phase over one orbit | max {val['shear_max_phase_error_rad']:.1e} rad | "
+            "closed-form angle |",
+            f"| planar extension angle | max error {val['extension_max_abs_error_deg']:.2e} deg | "
+            "tan(a) = tan(a0) exp(-2 lambda strain) |",
+            f"| flexible chain in shear (Fig. 9) | bends > 0.5 rad below S = "
+            f"{val['buckling_S_threshold_0p5rad']:.2g}, visible growth below S = "
+            f"{val['buckling_S_onset_0p01rad']:.2g} | S = EI/(mu gamma_dot L^4); Forgacs-Mason "
+            "cylinders ~0.04 at r_p = 40 |",
+            f"| uniform flow | velocity error {val['uniform_flow_velocity_error']:.1e}, rotation "
+            f"{val['uniform_flow_rotation_rad']:.1e} rad | moves with the fluid, no rotation |",
+            "",
+            "Figures: `validation/shear/fig8_shear_periods.png`, "
+            "`validation/buckling/fig9_flexible_shear.png` (VTK: `validation/buckling/vtk/`).",
             "",
         ]
     figs = sorted((root / "figures").glob("*.png")) if (root / "figures").is_dir() else []

@@ -101,6 +101,21 @@ def run_fibres(case: Case, rf: RunFolder, force: bool = False, progress: bool = 
     return rf.path("fibres")
 
 
+#: Bump when the fibre model changes: the validation stage depends on the code only.
+VALIDATION_VERSION = "1"
+
+
+def run_validation(rf: RunFolder, force: bool = False) -> Path:
+    """Fibre model against theory (Figs. 8, 9 analogs) -> ``validation/`` of the run."""
+    from .validate import write_all
+
+    if not force and rf.is_done("validation", VALIDATION_VERSION):
+        return rf.path("validation")
+    with rf.stage("validation", VALIDATION_VERSION) as work:
+        write_all(work)
+    return rf.path("validation")
+
+
 def run_figures(case: Case, rf: RunFolder, force: bool = False) -> Path:
     """Figures of the whole run (Figs. 10-14) -> ``figures/``."""
     from .figures import run_figures as draw

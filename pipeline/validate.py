@@ -105,6 +105,32 @@ def buckling(out: Path | None) -> dict:
     return result
 
 
+def write_all(out: Path) -> dict:
+    """Every validation into ``out/<kind>/`` plus ``out/validation.json`` (for the report)."""
+    summary = {}
+    rows = shear(_mk(out / "shear"))
+    summary["shear_max_rel_error"] = max(abs(r["rel_error"]) for r in rows)
+    summary["shear_max_phase_error_rad"] = max(r["phase_error_rad"] for r in rows)
+    summary["shear_segments"] = [rows[0]["segments"], rows[-1]["segments"]]
+    rows = extension(_mk(out / "extension"))
+    summary["extension_max_abs_error_deg"] = max(
+        abs(r["alpha_deg"] - r["alpha_theory_deg"]) for r in rows
+    )
+    b = buckling(_mk(out / "buckling"))
+    summary["buckling_S_threshold_0p5rad"] = b["S_threshold_0p5rad"]
+    summary["buckling_S_onset_0p01rad"] = b["S_onset_0p01rad"]
+    err, rot = validation.uniform_translation()
+    summary["uniform_flow_velocity_error"] = err
+    summary["uniform_flow_rotation_rad"] = rot
+    write_json(out / "validation.json", summary)
+    return summary
+
+
+def _mk(path: Path) -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
 def run(kind: str, as_json: bool, root: Path) -> object:
     kinds = ("shear", "extension", "buckling") if kind == "all" else (kind,)
     results = {}
