@@ -101,3 +101,45 @@ def histogram_anisotropy(centres: np.ndarray, pdf: np.ndarray) -> float:
     near0 = p[order[:2]].mean() if c.size % 2 == 0 else p[order[0]]
     ends = 0.5 * (p[0] + p[-1])
     return float(near0 / ends) if ends > 0 else float("inf")
+
+
+def order_parameter(alpha_deg: np.ndarray) -> float:
+    """``<cos 2 alpha>``: 0 for an isotropic in-plane population, 1 when all lie along x."""
+    return float(np.cos(2.0 * np.radians(np.asarray(alpha_deg, dtype=float))).mean())
+
+
+def bootstrap_intervals(
+    alpha_deg: np.ndarray, bins: int = 18, n_boot: int = 200, seed: int = 0, level: float = 0.95
+) -> dict:
+    """Percentile bootstrap intervals (resampling fibres) of the FOPD statistics.
+
+    Returns ``{"anisotropy_fit": (lo, hi), "anisotropy_histogram": (lo, hi),
+    "order_parameter": (lo, hi)}``; with a couple of hundred fibres the tails of the
+    FOPD, and so ``Psi(0)/Psi(90)``, rest on a handful of fibres.
+    """
+    a = np.asarray(alpha_deg, dtype=float)
+    rng = np.random.default_rng(seed)
+    fit_a, hist_a, order = [], [], []
+    for _ in range(n_boot):  # resampling loop: statistics, not the time step
+        sample = a[rng.integers(0, a.size, a.size)]
+        c, pdf = fopd(sample, bins)
+        try:
+            fit_a.append(fit_gaussian(c, pdf).anisotropy)
+        except RuntimeError:
+            fit_a.append(np.nan)
+        hist_a.append(histogram_anisotropy(c, pdf))
+        order.append(order_parameter(sample))
+    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+
+    def interval(v):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return [float(x) for x in np.percentile(v, q)] if v.size else [float("nan")] * 2
+
+    return {
+        "anisotropy_fit": interval(fit_a),
+        "anisotropy_histogram": interval(hist_a),
+        "order_parameter": interval(order),
+        "level": level,
+        "n_boot": n_boot,
+    }

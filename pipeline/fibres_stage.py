@@ -19,7 +19,14 @@ import numpy as np
 from fibre_core import FibreProperties, release, simulate
 from fibre_core.fibres import REACHED, STATUS_NAMES, WALL_CONTACT
 from fibre_core.integrate import joint_angles
-from fibre_core.orientation import fit_gaussian, fopd, histogram_anisotropy, in_plane_angle
+from fibre_core.orientation import (
+    bootstrap_intervals,
+    fit_gaussian,
+    fopd,
+    histogram_anisotropy,
+    in_plane_angle,
+    order_parameter,
+)
 from geometry.contraction import Contraction
 
 from .config import Case, ConfigError
@@ -148,8 +155,9 @@ def run_population(case: Case, flow, length: float, stiffness, progress: bool = 
                 "mean_abs_alpha_release_deg": float(np.abs(A.ravel()[tracked]).mean()),
                 "mean_abs_alpha_out_deg": float(np.abs(a_out[tracked]).mean()),
                 # <cos 2 alpha>: 0 isotropic, 1 all along x; robust where Psi(90) is sparse
-                "order_parameter_release": float(np.cos(2 * np.radians(A.ravel()[tracked])).mean()),
-                "order_parameter_out": float(np.cos(2 * np.radians(a_out[tracked])).mean()),
+                "order_parameter_release": order_parameter(A.ravel()[tracked]),
+                "order_parameter_out": order_parameter(a_out[tracked]),
+                "bootstrap_95": bootstrap_intervals(a_out[tracked], FOPD_BINS),
             }
         )
         summary["fopd"] = {"alpha_deg": c.tolist(), "pdf": pdf.tolist()}

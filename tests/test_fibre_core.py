@@ -268,3 +268,34 @@ def test_extension_flow_helpers():
     u, g = planar_extension(2.0).evaluate(np.array([[1.0, 1.0, 0.0]]))
     np.testing.assert_allclose(u[0], [2.0, -2.0, 0.0])
     assert np.trace(g[0]) == 0
+
+
+def test_fopd_statistics():
+    from fibre_core.orientation import (
+        bootstrap_intervals,
+        fit_gaussian,
+        fopd,
+        histogram_anisotropy,
+        in_plane_angle,
+        order_parameter,
+    )
+
+    rng = np.random.default_rng(5)
+    a = np.concatenate([rng.normal(3.0, 8.0, 3000), rng.uniform(-90, 90, 600)])
+    a = in_plane_angle(np.stack([np.cos(np.radians(a)), np.sin(np.radians(a)), 0 * a], axis=1))
+    assert a.min() > -90 and a.max() <= 90
+    c, pdf = fopd(a, 36)
+    assert pdf.sum() * 5.0 == pytest.approx(1.0)
+    fit = fit_gaussian(c, pdf)
+    assert fit.mean_deg == pytest.approx(3.0, abs=1.0)
+    assert fit.sigma_deg == pytest.approx(8.0, rel=0.15)
+    assert fit.offset == pytest.approx(600 / 3600 / 180, rel=0.2)
+    # an isotropic population: anisotropy ~ 1, order parameter ~ 0
+    iso = rng.uniform(-90, 90, 20000)
+    c, pdf = fopd(iso, 18)
+    assert histogram_anisotropy(c, pdf) == pytest.approx(1.0, abs=0.15)
+    assert abs(order_parameter(iso)) < 0.02
+    assert order_parameter(np.zeros(10)) == 1.0
+    ci = bootstrap_intervals(a, 18, n_boot=50)
+    lo, hi = ci["order_parameter"]
+    assert lo < order_parameter(a) < hi

@@ -109,8 +109,20 @@ def test_every_fibre_accounted_for_and_aligned(smoke_run):
             f = list(csv.DictReader(fh))
         pdf = np.array([float(r["pdf"]) for r in f])
         assert np.sum(pdf) * 180 / len(pdf) == pytest.approx(1.0)
-        for key in ("anisotropy", "fit", "wall_time_s", "n_wall_contact"):
+        for key in (
+            "anisotropy",
+            "fit",
+            "wall_time_s",
+            "n_wall_contact",
+            "flow_time_s",
+            "step_time_s",
+            "order_parameter_out",
+            "bootstrap_95",
+        ):
             assert key in s
+        assert s["order_parameter_out"] > s["order_parameter_release"] + 0.5
+        lo, hi = s["bootstrap_95"]["order_parameter"]
+        assert lo <= s["order_parameter_out"] <= hi
         assert (root / "fibres" / name / "vtk" / "fibres.pvd").is_file()
         assert s["max_joint_gap_over_d"] < 1e-6
 
