@@ -110,7 +110,7 @@ def _dispatch(args) -> int:
     elif args.command == "flow":
         print(stages.run_flow(case, rf, force=args.force, progress=progress))
     elif args.command == "fibres":
-        print(stages.run_fibres(case, rf, force=args.force, progress=progress))
+        print(stages.run_fibres(case, rf, force=args.force, progress=progress, upstream=False))
     elif args.command in ("run", "report"):
         from .report import write_report
 

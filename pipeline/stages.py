@@ -82,13 +82,30 @@ def run_flow(case: Case, rf: RunFolder, force: bool = False, progress: bool = Tr
     return rf.path("flow")
 
 
-def run_fibres(case: Case, rf: RunFolder, force: bool = False, progress: bool = True) -> Path:
-    """Fibre stage: the paper's release experiment in the CFD field -> ``fibres/``."""
+def run_fibres(
+    case: Case,
+    rf: RunFolder,
+    force: bool = False,
+    progress: bool = True,
+    upstream: bool = True,
+) -> Path:
+    """Fibre stage: the paper's release experiment in the CFD field -> ``fibres/``.
+
+    ``upstream=False`` (the ``fibres`` command) requires a finished, converged flow
+    stage instead of running it.
+    """
     from .fibres_stage import check_release, run_populations
 
-    flow_dir = rf.path("flow")
     check_release(case)  # bad input is reported before anything runs
-    flow_dir = run_flow(case, rf, force=False, progress=progress)
+    if upstream:
+        flow_dir = run_flow(case, rf, force=False, progress=progress)
+    else:
+        flow_dir = rf.path("flow")
+        if not rf.is_done("flow", flow_hash(case)):
+            raise StageError(
+                f"fibres: no finished flow for this case in {flow_dir} (missing, failed or "
+                "made with other inputs): run `python -m pipeline flow` (make flow) first"
+            )
     summary = json.loads((flow_dir / "summary.json").read_text())
     if not summary.get("converged"):
         raise StageError(f"fibres: the flow in {flow_dir} is not converged")

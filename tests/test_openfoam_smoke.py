@@ -254,6 +254,15 @@ def test_fibre_release_outside_channel_is_rejected_before_tracking(tmp_path, cap
     assert not (tmp_path / "wide" / "mesh").exists()  # nothing expensive started
 
 
+def test_fibres_without_a_flow_is_a_clear_error(tmp_path, capsys):
+    code = main(["--runs", str(tmp_path), "fibres", "--case", str(SMOKE), "--quiet"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "no finished flow" in err and "pipeline flow" in err
+    assert not (tmp_path / "smoke" / "fibres").exists()
+    assert not (tmp_path / "smoke" / "mesh").exists()
+
+
 def test_alpha_helper_folds_angles():
     v = np.array([[1, 0, 0], [0, 1, 0], [-1, -1, 0], [-1, 1, 0]], float)
     np.testing.assert_allclose(in_plane_angle(v), [0, 90, 45, -45])
