@@ -99,6 +99,9 @@ def run(cmd, case_dir: Path, log_name: str, on_line=None) -> Path:
 def import_mesh(msh: Path, case_dir: Path) -> dict:
     """gmshToFoam, patch types (walls: wall, frontAndBack: empty), checkMesh (must pass)."""
     require_openfoam()
+    msh = Path(msh).resolve()
+    if not msh.is_file():
+        raise OpenFOAMError(f"mesh file not found: {msh}")
     run(["gmshToFoam", str(msh)], case_dir, "gmshToFoam")
     boundary = "constant/polyMesh/boundary"
     for patch, kind in ((WALLS, "wall"), (FRONT_AND_BACK, "empty")):

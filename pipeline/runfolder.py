@@ -73,7 +73,8 @@ class RunFolder:
 
     def __init__(self, case: Case, root: Path | None = None):
         self.case = case
-        self.root = Path(root or RUNS_DIR) / case.name
+        # absolute: OpenFOAM utilities run inside the case folder
+        self.root = (Path(root or RUNS_DIR) / case.name).resolve()
         self.root.mkdir(parents=True, exist_ok=True)
         write_json(self.root / "case.json", case.to_dict())
         write_json(self.root / "versions.json", versions())

@@ -266,3 +266,15 @@ def test_fibres_without_a_flow_is_a_clear_error(tmp_path, capsys):
 def test_alpha_helper_folds_angles():
     v = np.array([[1, 0, 0], [0, 1, 0], [-1, -1, 0], [-1, 1, 0]], float)
     np.testing.assert_allclose(in_plane_angle(v), [0, 90, 45, -45])
+
+
+def test_relative_runs_folder(tmp_path, monkeypatch):
+    """Users pass relative paths (`--runs runs`); OpenFOAM runs inside the case folder."""
+    monkeypatch.chdir(tmp_path)
+    case = tmp_path / "rel.toml"
+    case.write_text(SMOKE.read_text().replace('name = "smoke"', 'name = "rel"'))
+    assert (
+        main(["--runs", "runs", "flow", "--case", "rel.toml", "--quiet", "--model", "kEpsilon"])
+        == 0
+    )
+    assert (tmp_path / "runs" / "rel" / "flow" / "summary.json").is_file()
