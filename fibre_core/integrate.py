@@ -70,10 +70,7 @@ class Result:
     wall_time_s: float
     flow_time_s: float
     step_time_s: float
-
-    @property
-    def segment_steps(self) -> int:
-        return self._segment_steps
+    segment_steps: int = 0  # sphere updates done (sum over steps of active spheres)
 
     def summary(self) -> dict:
         d = self.state.props.diameter
@@ -282,8 +279,8 @@ def simulate(
         wall_time_s=time.perf_counter() - t_start,
         flow_time_s=flow_time,
         step_time_s=step_time,
+        segment_steps=seg_steps,
     )
-    res._segment_steps = seg_steps
     return res
 
 

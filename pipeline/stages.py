@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 from pathlib import Path
@@ -21,8 +22,6 @@ def mesh_hash(case: Case) -> str:
 def flow_hash(case: Case) -> str:
     d = case.to_dict()["flow"]
     d.pop("n_procs")  # ranks change the speed, not the answer
-    import hashlib
-
     blob = json.dumps(d, sort_keys=True) + mesh_hash(case)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
