@@ -14,6 +14,9 @@ from .flows import planar_extension, simple_shear, uniform_flow
 from .integrate import joint_angles, simulate
 from .orientation import in_plane_angle
 
+#: Start angle of the buckling runs (rad): just above the flow direction, so the fibre
+#: turns through alignment and flips (through the compressional quadrant) once in the run.
+START_ANGLE = 0.1
 #: Dimensionless stiffnesses S = E I / (mu gamma_dot L^4) of the buckling scan.
 BUCKLING_S = tuple(float(v) for v in np.logspace(-4, 0, 9))
 #: Low-Stokes settings for comparisons with inertia-less theory: St = tau_p * rate ~ 5e-4.
@@ -147,19 +150,19 @@ def buckling_scan(
 ):
     """Flexible chains flipping in shear, one per dimensionless stiffness ``S``.
 
-    Each fibre starts nearly along the flow, at ``pi - 0.1`` rad (so it rotates
-    through the compressional quadrant), with a small seeded random bend of
-    ``perturbation`` rad per joint to break the symmetry, and is run for the
-    rigid half-orbit time. Returns ``(rows, result)``: rows with ``S``, ``ei``,
+    Each fibre starts nearly along the flow, at ``START_ANGLE`` rad (it then turns
+    through alignment and flips once, through the compressional quadrant), with a
+    small seeded random bend of ``perturbation`` rad per joint to break the symmetry,
+    and is run for the rigid half-orbit time. Returns ``(rows, result)``: rows with ``S``, ``ei``,
     ``max_joint_angle_rad`` (largest over the flip) and the simulation result.
     """
     props = FibreProperties()
     s_vals = np.asarray(stiffness_values, dtype=float)
     length = n * props.diameter
     ei = s_vals * props.mu * rate * length**4
-    state = release(props, np.zeros((s_vals.size, 3)), np.pi - 0.1, length, list(ei))
+    state = release(props, np.zeros((s_vals.size, 3)), START_ANGLE, length, list(ei))
     rng = np.random.default_rng(seed)
-    ang = np.pi - 0.1 + np.cumsum(rng.normal(0.0, perturbation, (s_vals.size, n)), axis=1)
+    ang = START_ANGLE + np.cumsum(rng.normal(0.0, perturbation, (s_vals.size, n)), axis=1)
     z = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=-1)
     h = 0.5 * props.diameter
     pos = np.concatenate(

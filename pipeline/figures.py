@@ -25,6 +25,8 @@ def _read_csv(path: Path) -> dict:
 def flow_figures(flow_dir: Path, case) -> list[Path]:
     """Fig. 10 (centreline U and dU/dx) and Fig. 11 (velocity profiles)."""
     c = _read_csv(flow_dir / "centreline.csv")
+    # the last row is the outlet face, where zero-gradient U gives dU/dx = 0: not drawn
+    c = {k: v[:-1] for k, v in c.items()}
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(c["x_star"], c["u_norm"], label=r"$U_x / U_{x,out}$")
     ax.plot(c["x_star"], c["dudx_norm"], label=r"$(\partial U_x/\partial x) / (\cdot)_{out}$")

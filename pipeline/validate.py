@@ -80,15 +80,19 @@ def buckling(out: Path | None) -> dict:
     write_json(out / "buckling.json", result)
     h = res.history.arrays()
     k = 1  # the second most flexible fibre: buckled but not folded
-    fig, ax = plt.subplots(figsize=(6, 4))
     picks = np.linspace(0, len(h["times"]) - 1, 8).round().astype(int)
-    for j, i in enumerate(picks):
+    fig, axes = plt.subplots(2, 4, figsize=(9, 4.5), sharex=True, sharey=True)
+    half = 0.5 * (props.diameter * res.state.nseg[k])
+    for ax, i in zip(axes.ravel(), picks, strict=True):
         pos = h["positions"][i, k] / props.diameter
-        ax.plot(pos[:, 0] + 50 * j, pos[:, 1], "-", lw=1.5)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x / d (snapshots offset)")
-    ax.set_ylabel("y / d")
-    ax.set_title(f"Flexible fibre in shear, S = {rows[k]['S']:.2g}, cf. paper Fig. 9", fontsize=9)
+        ax.plot(pos[:, 0], pos[:, 1], "-", lw=2)
+        ax.set_aspect("equal")
+        ax.set_title(f"t rate = {h['times'][i] * validation.SHEAR_RATE:.0f}", fontsize=8)
+        ax.set_xlim(-half / props.diameter * 1.1, half / props.diameter * 1.1)
+        ax.set_ylim(-half / props.diameter * 1.1, half / props.diameter * 1.1)
+    fig.supxlabel("x / d")
+    fig.supylabel("y / d")
+    fig.suptitle(f"Flexible fibre in shear, S = {rows[k]['S']:.2g}, cf. paper Fig. 9", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "fig9_flexible_shear.png", dpi=120)
     plt.close(fig)
