@@ -89,6 +89,15 @@ def write_report(case: Case, root: Path) -> Path:
                 f"{s.get('max_joint_angle_deg', 0.0):.2f} | "
                 f"{s['max_joint_gap_over_d']:.1e} | {s['wall_time_s']:.1f} |"
             )
+        lines += ["", "Sampling uncertainty (95% bootstrap over fibres):", ""]
+        for name, s in pops.items():
+            b = s.get("bootstrap_95")
+            if b:
+                fa, op = b["anisotropy_fit"], b["order_parameter"]
+                lines.append(
+                    f"- {name}: anisotropy (fit) [{fa[0]:.1f}, {fa[1]:.1f}], "
+                    f"<cos 2 alpha> [{op[0]:.3f}, {op[1]:.3f}]"
+                )
         lines += [
             "",
             "Paper: longer fibres give a more anisotropic FOPD (Fig. 13). "
