@@ -30,7 +30,7 @@ MORSI_ALEXANDER = np.array(
 )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drag_factor(re: float) -> float:
     """``f = C_D Re / 24`` (dimensionless, 1 in Stokes flow) at particle Reynolds number ``re``."""
     table = MORSI_ALEXANDER

@@ -40,7 +40,7 @@ def check_flow_values(name: str, points: np.ndarray, u: np.ndarray, grad: np.nda
         )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _linear_eval(points, g, u0):
     n = points.shape[0]
     u = np.empty((n, 3))

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _search(arr, v):
     """Index i with arr[i] <= v < arr[i+1], clamped to [0, len - 2]."""
     lo = 0
@@ -45,7 +45,7 @@ def _search(arr, v):
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _height(xn, hn, x):
     i = _search(xn, x)
     s = (x - xn[i]) / (xn[i + 1] - xn[i])
@@ -53,7 +53,7 @@ def _height(xn, hn, x):
     return hn[i] + s * (hn[i + 1] - hn[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _near(arr, v, guess):
     """Like :func:`_search`, trying ``guess`` and its neighbours first (O(1) when coherent)."""
     last = arr.shape[0] - 2
@@ -66,7 +66,7 @@ def _near(arr, v, guess):
     return _search(arr, v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
     """Dual cell (i, j), isoparametric (s, t) and Jacobian of the point (x, y).
 
@@ -152,7 +152,7 @@ def _tensor_cells(grid: DualGrid) -> np.ndarray:
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec, tensor):
     """Bilinear values ``out_v (n, ncomp)`` of ``vals (nX, nE, ncomp)`` at ``points``."""
     nv = vals.shape[2]
@@ -174,7 +174,7 @@ def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, rec, tensor)
             )
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec, tensor):
     """2D velocity ``u (n, 3)`` and its exact interpolant gradient ``grad (n, 3, 3)``.
 
@@ -219,7 +219,7 @@ def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec,
             grad[k, 2, c] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _contains_kernel(points, xn, hn, radius, out):
     for k in range(points.shape[0]):
         h = _height(xn, hn, points[k, 0])

@@ -43,7 +43,7 @@ from numba import njit
 from .drag import drag_factor
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_inplace(a, b, n, k):
     """Solve ``a[:n, :n] x = b[:n, :k]`` by LU with partial pivoting; ``b`` gets ``x``."""
     for c in range(n):
@@ -79,7 +79,7 @@ def _solve_inplace(a, b, n, k):
             b[c, j] = s * inv
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rigid_positions(centre, p, nseg, seg_len, out):
     """Sphere centres ``out (nf, n_max, 3)`` of straight chains about ``centre`` along ``p``."""
     for f in range(centre.shape[0]):
@@ -90,7 +90,7 @@ def rigid_positions(centre, p, nseg, seg_len, out):
                 out[f, i, c] = centre[f, c] + s * p[f, c]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gather_points(pos, nseg, active, offset):
     """Flat ``(n, 3)`` array of the sphere centres of active fibres; fills ``offset``."""
     total = 0
@@ -110,7 +110,7 @@ def gather_points(pos, nseg, active, offset):
     return pts
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rigid_step(centre, p, vel, omega, nseg, offset, u, grad, d, mu, nu, mass, inertia, dt):
     """Advance rigid fibres one step in place.
 
@@ -214,7 +214,7 @@ def rigid_step(centre, p, vel, omega, nseg, offset, u, grad, d, mu, nu, mass, in
         p[f, 2] = nz / norm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bend_vector(z0, z1, out):
     """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad)."""
     cx = z0[1] * z1[2] - z0[2] * z1[1]
@@ -230,7 +230,7 @@ def _bend_vector(z0, z1, out):
     return theta
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fill_cross(mat, r0, c0, z, sign):
     """``mat[r0:r0+3, c0:c0+3] = sign * [z]x`` (the cross-product matrix)."""
     mat[r0, c0] = 0.0
@@ -244,7 +244,7 @@ def _fill_cross(mat, r0, c0, z, sign):
     mat[r0 + 2, c0 + 2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fill_proj(mat, r0, c0, t, scale):
     """``mat[r0:r0+3, c0:c0+3] += scale * (I - t t^T)``."""
     for r in range(3):
@@ -252,7 +252,7 @@ def _fill_proj(mat, r0, c0, t, scale):
             mat[r0 + r, c0 + c] += scale * ((1.0 if r == c else 0.0) - t[r] * t[c])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def flexible_step(
     pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia, dt, defect
 ):
@@ -432,7 +432,7 @@ def flexible_step(
                 pos[f, i, c] = shift + acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def joint_gaps(pos, z, nseg, seg_len):
     """Largest joint gap (m) of each fibre: ``|r_j + l/2 z_j - (r_{j+1} - l/2 z_{j+1})|``."""
     h = 0.5 * seg_len
@@ -446,7 +446,7 @@ def joint_gaps(pos, z, nseg, seg_len):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def max_joint_angles(z, nseg):
     """Largest angle (rad) between neighbouring segment directions, per fibre."""
     out = np.zeros(z.shape[0])
