@@ -50,6 +50,7 @@ def main() -> None:
         "wall_time_s": s["wall_time_s"],
         "interpolation_s": s["flow_time_s"],
         "fibre_step_s": s["step_time_s"],
+        "wall_check_s": s["wall_check_time_s"],
         "segment_steps_per_s": res.segment_steps / s["wall_time_s"],
         "n_tracked": s["n_tracked"],
         "n_wall_contact": s["n_wall_contact"],
@@ -58,10 +59,11 @@ def main() -> None:
         f"{out['fibres']} fibres x {out['segments']} segments ({args.stiffness}), "
         f"{out['steps']} steps of {out['dt_s']:g} s in {case_dir}"
     )
+    rest = out["wall_time_s"] - out["interpolation_s"] - out["fibre_step_s"] - out["wall_check_s"]
     print(
         f"  wall time {out['wall_time_s']:.1f} s: interpolation {out['interpolation_s']:.1f} s, "
-        f"fibre step {out['fibre_step_s']:.1f} s, rest "
-        f"{out['wall_time_s'] - out['interpolation_s'] - out['fibre_step_s']:.1f} s"
+        f"fibre step {out['fibre_step_s']:.1f} s, wall test {out['wall_check_s']:.1f} s, "
+        f"rest {rest:.1f} s"
     )
     print(f"  {out['segment_steps_per_s']:.3e} segment-steps/s; field load {t_load:.1f} s")
     if args.json:

@@ -1,9 +1,10 @@
 """Time integration of a fibre population in any flow.
 
-One step, for every fibre at once: flow -> forces -> constraints -> update,
-then the stop conditions (centre passes ``x_end``; a sphere leaves the fluid)
-and the stability checks. Stopped fibres no longer advance. Histories are
-recorded every ``record_interval`` seconds.
+One step, for every fibre at once: sphere positions -> wall contact (a fibre
+with a sphere outside the fluid stops where it touched) -> flow -> forces ->
+constraints -> update -> stability checks -> stop condition (centre passes
+``x_end``). Stopped fibres no longer advance. Histories are recorded every
+``record_interval`` seconds.
 """
 
 from __future__ import annotations
@@ -68,8 +69,9 @@ class Result:
     max_joint_gap: float  # m, largest over the run, of the state after each step
     max_joint_defect: float  # m, largest joint drift within one step, before correction
     wall_time_s: float
-    flow_time_s: float
-    step_time_s: float
+    flow_time_s: float  # s, flow evaluation (interpolation) at the sphere centres
+    step_time_s: float  # s, the compiled fibre kernels
+    wall_check_time_s: float  # s, the wall-contact test
     segment_steps: int = 0  # sphere updates done (sum over steps of active spheres)
 
     def summary(self) -> dict:
@@ -83,6 +85,7 @@ class Result:
             "wall_time_s": self.wall_time_s,
             "flow_time_s": self.flow_time_s,
             "step_time_s": self.step_time_s,
+            "wall_check_time_s": self.wall_check_time_s,
         }
 
 
@@ -145,7 +148,7 @@ def simulate(
     max_gap = float(joint_gaps(state.f_pos, state.f_dir, nseg_f, d).max()) if fid.size else 0.0
     max_defect = 0.0
     t = 0.0
-    flow_time = step_time = 0.0
+    flow_time = step_time = wall_time = 0.0
     seg_steps = 0
     t_start = time.perf_counter()
     bar = tqdm(
@@ -161,8 +164,7 @@ def simulate(
         if not active.any():
             step -= 1
             break
-        t0 = time.perf_counter()
-        # 1. flow at every sphere centre of the active fibres
+        # 1. sphere centres of the active fibres
         rigid_positions(state.r_centre, state.r_dir, nseg_r, d, rbuf)
         pts_r = gather_points(rbuf, nseg_r, active[rid], off_r)
         pts_f = gather_points(state.f_pos, nseg_f, active[fid], off_f)
@@ -172,6 +174,22 @@ def simulate(
             if fid.size and rid.size
             else (pts_r if rid.size else pts_f)
         )
+        t_wall = time.perf_counter()
+        if check_walls:
+            # a fibre touching a wall stops where it touched: it is not advanced again
+            inside = flow.contains(points, 0.5 * d)
+            if not inside.all():
+                act_r, act_f = off_r >= 0, off_f >= 0
+                owner = np.concatenate(
+                    [np.repeat(rid[act_r], nseg_r[act_r]), np.repeat(fid[act_f], nseg_f[act_f])]
+                )
+                hit = np.unique(owner[~inside])
+                state.status[hit] = WALL_CONTACT
+                state.t_stop[hit] = t
+                off_r[state.status[rid] != ACTIVE] = -1
+                off_f[state.status[fid] != ACTIVE] = -1
+        wall_time += time.perf_counter() - t_wall
+        t0 = time.perf_counter()
         u, grad = flow.evaluate(points)
         check_flow_values(getattr(flow, "name", type(flow).__name__), points, u, grad)
         u = np.ascontiguousarray(u, dtype=np.float64)
@@ -237,24 +255,11 @@ def simulate(
                 f"(segment rotation {om * dt:.3g} rad per step, joint defect "
                 f"{max_defect / d:.3g} d); use dt <= {safe:.3g} s"
             )
-        # 6. stop conditions
-        if x_end is not None or check_walls:
-            cen = state.centres() if x_end is not None else None
-            if x_end is not None:
-                reached = active & (cen[:, 0] >= x_end)
-                state.status[reached] = REACHED
-                state.t_stop[reached] = t
-            if check_walls:
-                inside = flow.contains(points, 0.5 * d)
-                if not inside.all():
-                    act_r, act_f = off_r >= 0, off_f >= 0
-                    owner = np.concatenate(
-                        [np.repeat(rid[act_r], nseg_r[act_r]), np.repeat(fid[act_f], nseg_f[act_f])]
-                    )
-                    hit = np.unique(owner[~inside])
-                    hit = hit[state.status[hit] == ACTIVE]
-                    state.status[hit] = WALL_CONTACT
-                    state.t_stop[hit] = t
+        # 6. stop condition: the centre passed x_end
+        if x_end is not None:
+            reached = (state.status == ACTIVE) & (state.centres()[:, 0] >= x_end)
+            state.status[reached] = REACHED
+            state.t_stop[reached] = t
         if every is not None and step % every == 0:
             hist.add(t, state)
             if fid.size:
@@ -278,6 +283,7 @@ def simulate(
         max_joint_defect=max_defect,
         wall_time_s=time.perf_counter() - t_start,
         flow_time_s=flow_time,
+        wall_check_time_s=wall_time,
         step_time_s=step_time,
         segment_steps=seg_steps,
     )

@@ -220,9 +220,13 @@ def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec,
 
 
 @njit(cache=True, error_model="numpy")
-def _contains_kernel(points, xn, hn, radius, out):
+def _contains_kernel(points, xn, hn, radius, out, hint):
+    """Sphere inside the walls ``|y| + radius <= h(x)/2``; ``hint``: last mesh column."""
     for k in range(points.shape[0]):
-        h = _height(xn, hn, points[k, 0])
+        x = min(max(points[k, 0], xn[0]), xn[-1])
+        m = _near(xn, x, hint[k])
+        hint[k] = m
+        h = hn[m] + (x - xn[m]) / (xn[m + 1] - xn[m]) * (hn[m + 1] - hn[m])
         out[k] = abs(points[k, 1]) + radius <= 0.5 * h
 
 
@@ -283,6 +287,7 @@ class StructuredFieldFlow:
         # cells found at the last call, per point: a starting guess only (fibres move little
         # between steps, so the search is O(1)); any order of points stays correct
         self._hint = np.zeros((0, 2), dtype=np.int64)
+        self._col_hint = np.zeros(0, dtype=np.int64)
         self._rec = _reciprocals(grid.xcol, grid.ecol, grid.x_nodes, grid.h_nodes)
         self._tensor = _tensor_cells(grid)
         self.x_min = float(grid.x_nodes[0])
@@ -332,7 +337,10 @@ class StructuredFieldFlow:
     def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
         pts = np.ascontiguousarray(points, dtype=float)
         out = np.empty(pts.shape[0], dtype=np.bool_)
-        _contains_kernel(pts, self.grid.x_nodes, self.grid.h_nodes, float(radius), out)
+        if self._col_hint.shape[0] < pts.shape[0]:
+            self._col_hint = np.zeros(pts.shape[0], dtype=np.int64)
+        g = self.grid
+        _contains_kernel(pts, g.x_nodes, g.h_nodes, float(radius), out, self._col_hint)
         return out
 
     def height(self, x) -> np.ndarray:
