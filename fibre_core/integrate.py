@@ -34,6 +34,10 @@ class InstabilityError(RuntimeError):
 
 #: Largest rotation of a segment in one step (rad) before dt is declared too large.
 MAX_ROTATION_PER_STEP = 0.5
+#: Every how many steps the flow values are checked in full (NaN anywhere). In between,
+#: a non-finite value reaches the fibre state within the step and is caught there, then
+#: attributed to the flow by the full check.
+FULL_FLOW_CHECK_EVERY = 64
 #: Largest joint defect before correction, in sphere diameters.
 MAX_DEFECT = 5e-2
 
@@ -158,6 +162,7 @@ def simulate(
         mininterval=0.5,
         unit="step",
     )
+    flow_name = getattr(flow, "name", type(flow).__name__)
     step = 0
     for step in range(1, n_steps + 1):
         active = state.status == ACTIVE
@@ -191,7 +196,8 @@ def simulate(
         wall_time += time.perf_counter() - t_wall
         t0 = time.perf_counter()
         u, grad = flow.evaluate(points)
-        check_flow_values(getattr(flow, "name", type(flow).__name__), points, u, grad)
+        if step % FULL_FLOW_CHECK_EVERY == 1:
+            check_flow_values(flow_name, points, u, grad)
         u = np.ascontiguousarray(u, dtype=np.float64)
         grad = np.ascontiguousarray(grad, dtype=np.float64)
         t1 = time.perf_counter()
@@ -249,6 +255,7 @@ def simulate(
         )
         if bad or (rid.size and not np.isfinite(state.r_centre).all()):
             bar.close()
+            check_flow_values(flow_name, points, u, grad)  # a bad flow is named as such
             safe = _safe_dt(dt, grad, om if math.isfinite(om) else 0.0)
             raise InstabilityError(
                 f"dt = {dt:.3g} s is too large for stability at t = {t:.4g} s "

@@ -299,3 +299,33 @@ def test_fopd_statistics():
     ci = bootstrap_intervals(a, 18, n_boot=50)
     lo, hi = ci["order_parameter"]
     assert lo < order_parameter(a) < hi
+
+
+class _BadAfter:
+    """Uniform flow that turns NaN downstream of x = 1 mm (in u, or only in grad[0, 0])."""
+
+    name = "bad-after"
+
+    def __init__(self, where):
+        self.where = where
+
+    def evaluate(self, points):
+        u = np.zeros_like(points)
+        u[:, 0] = 1.0
+        grad = np.zeros((points.shape[0], 3, 3))
+        late = points[:, 0] > 1e-3
+        if self.where == "u":
+            u[late] = np.nan
+        else:
+            grad[late, 0, 0] = np.nan  # a component the rigid kernel never reads
+        return u, grad
+
+    def contains(self, points, radius):
+        return np.ones(points.shape[0], dtype=bool)
+
+
+@pytest.mark.parametrize("where", ["u", "grad"])
+def test_nan_appearing_later_in_the_flow_is_reported(where):
+    st = release(FibreProperties(), np.zeros((1, 3)), 0.0, 1e-3, "rigid")
+    with pytest.raises(FlowError, match="bad-after"):
+        simulate(st, _BadAfter(where), dt=1e-5, t_end=0.01)
