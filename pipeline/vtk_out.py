@@ -62,4 +62,28 @@ def write_trajectories(out_dir: Path, hist: dict, nseg, length_scale: float, max
             "x_star": hist["centres"][i][:, 0] / length_scale,
         }
 
-    return write_series(out_dir, "fibres", hist["times"], hist["positions"], nseg, data, max_frames)
+    pvd = write_series(out_dir, "fibres", hist["times"], hist["positions"], nseg, data, max_frames)
+    write_centre_paths(Path(out_dir) / "centre_paths.vtp", hist)
+    return pvd
+
+
+def write_centre_paths(path: Path, hist: dict) -> None:
+    """One polyline per fibre through its recorded centres (m), with time and angle."""
+    import pyvista as pv
+
+    from fibre_core.orientation import in_plane_angle
+
+    cen = np.asarray(hist["centres"])  # (nr, nf, 3)
+    nr, nf, _ = cen.shape
+    pts = cen.transpose(1, 0, 2).reshape(-1, 3)
+    lines = np.concatenate(
+        [np.full((nf, 1), nr), np.arange(nf * nr).reshape(nf, nr)], axis=1
+    ).ravel()
+    mesh = pv.PolyData(pts, lines=lines)
+    mesh.point_data["time"] = np.tile(np.asarray(hist["times"]), nf)
+    mesh.point_data["alpha_deg"] = in_plane_angle(
+        np.asarray(hist["end_to_end"]).transpose(1, 0, 2).reshape(-1, 3)
+    )
+    mesh.cell_data["fibre"] = np.arange(nf)
+    mesh.cell_data["status"] = np.asarray(hist["status"])[-1].astype(np.int32)
+    mesh.save(path)

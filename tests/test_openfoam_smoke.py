@@ -124,6 +124,11 @@ def test_every_fibre_accounted_for_and_aligned(smoke_run):
         lo, hi = s["bootstrap_95"]["order_parameter"]
         assert lo <= s["order_parameter_out"] <= hi
         assert (root / "fibres" / name / "vtk" / "fibres.pvd").is_file()
+        import pyvista as pv
+
+        paths = pv.read(root / "fibres" / name / "vtk" / "centre_paths.vtp")
+        assert paths.n_cells == s["n_fibres"]
+        assert paths.bounds[1] >= 0.99 * 0.7  # the centres reach the outlet
         assert s["max_joint_gap_over_d"] < 1e-6
 
 
