@@ -111,6 +111,7 @@ def simulate(
     progress: bool = False,
     desc: str = "fibre steps",
     expected_steps: int | None = None,
+    position: int = 0,
 ) -> Result:
     """Advance ``state`` in place until ``t_end`` or until every fibre has stopped.
 
@@ -161,6 +162,7 @@ def simulate(
         disable=not progress,
         mininterval=0.5,
         unit="step",
+        position=position,
     )
     flow_name = getattr(flow, "name", type(flow).__name__)
     step = 0

@@ -84,6 +84,7 @@ class Fibres:
     orientations: int
     dt: float
     record_interval: float
+    workers: int
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "orientations": (int, 18, 1, 100_000, False, False),
         "dt": (_F, 2.0e-6, 0.0, 1.0e-2, True, False),
         "record_interval": (_F, 2.0e-4, 0.0, 10.0, True, False),
+        "workers": (int, 0, 0, 1024, False, False),
     },
 }
 _CLASSES = {"geometry": Geometry, "mesh": Mesh, "flow": Flow, "fibres": Fibres}

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import csv
 import json
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +75,9 @@ def check_release(case: Case) -> None:
             )
 
 
-def run_population(case: Case, flow, length: float, stiffness, progress: bool = True):
+def run_population(
+    case: Case, flow, length: float, stiffness, progress: bool = True, slot: int = 0
+):
     """Release and track one population; returns (table rows, summary, result)."""
     geom = Contraction.from_case(case.geometry)
     f = case.fibres
@@ -99,6 +104,7 @@ def run_population(case: Case, flow, length: float, stiffness, progress: bool = 
         progress=progress,
         desc=f"fibres {name}",
         expected_steps=int(1.2 * transit / f.dt),
+        position=slot,
     )
     st = res.state
     lost = np.flatnonzero((st.status != REACHED) & (st.status != WALL_CONTACT))
@@ -194,19 +200,48 @@ def _write_population(out: Path, rows, summary, res, case: Case) -> None:
     write_trajectories(out / "vtk", h, res.state.nseg, case.geometry.length, MAX_VTK_FRAMES)
 
 
-def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = True) -> dict:
-    """Every (length, stiffness) population of the case in the flow of ``flow_dir``."""
+def _population_job(case: Case, flow_dir: Path, work: Path, length, stiffness, progress, slot):
+    """One population, loaded, run and written (also the body of a worker process)."""
     from .foam_io import load_flow
 
     t0 = time.perf_counter()
     flow = load_flow(flow_dir / "case")
     t_load = time.perf_counter() - t0
-    out = {}
-    for length in case.fibres.lengths:
-        for stiffness in case.fibres.bending_stiffness:
-            rows, summary, res = run_population(case, flow, length, stiffness, progress)
-            summary["flow_load_s"] = t_load
-            _write_population(work / summary["population"], rows, summary, res, case)
-            out[summary["population"]] = summary
+    rows, summary, res = run_population(case, flow, length, stiffness, progress, slot)
+    summary["flow_load_s"] = t_load
+    _write_population(work / summary["population"], rows, summary, res, case)
+    return summary
+
+
+def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = True) -> dict:
+    """Every (length, stiffness) population of the case in the flow of ``flow_dir``.
+
+    Populations are independent: with ``fibres.workers`` > 1 (0: one per core) they run in
+    that many processes, each single-threaded; the longest are started first.
+    """
+    jobs = [(L, k) for L in case.fibres.lengths for k in case.fibres.bending_stiffness]
+    # flexible and long populations cost most: start them first
+    jobs.sort(key=lambda j: -(j[0] * (1 if j[1] == "rigid" else 6)))
+    workers = case.fibres.workers or (os.cpu_count() or 1)
+    workers = max(1, min(workers, len(jobs)))
+    results = {}
+    if workers == 1:
+        for length, stiffness in jobs:
+            s = _population_job(case, flow_dir, work, length, stiffness, progress, 0)
+            results[s["population"]] = s
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [
+                pool.submit(_population_job, case, flow_dir, work, L, k, progress, i % workers)
+                for i, (L, k) in enumerate(jobs)
+            ]
+            for fut in futures:
+                s = fut.result()
+                results[s["population"]] = s
+    order = [
+        population_name(L, k) for L in case.fibres.lengths for k in case.fibres.bending_stiffness
+    ]
+    out = {name: results[name] for name in order}
     (work / "populations.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
