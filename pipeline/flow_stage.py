@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import json
-import shutil
 import time
 from pathlib import Path
 
@@ -225,7 +224,3 @@ def post_process(case: Case, case_dir: Path, out: Path) -> dict:
         "outlet_dudx_centreline": float(dudx_out),
         "paper_re_outlet": 0.97e5,
     }
-
-
-def copy_mesh_inputs(mesh_dir: Path, work: Path) -> None:
-    shutil.copy2(mesh_dir / "mesh.json", work / "mesh.json")

@@ -132,3 +132,27 @@ def test_unstructured_input_is_rejected():
             xn,
             hn,
         )
+
+
+def test_other_fields_are_sampled_exactly():
+    from fibre_core.interpolate import StructuredFieldFlow
+
+    geom = Contraction()
+    cells, walls, inlet, outlet, xn, hn = synthetic_mesh(geom, seed=4)
+
+    def scal(p):
+        return (0.5 + 2.0 * p[:, 0] - 7.0 * p[:, 1])[:, None]
+
+    fields = {"U": linear(cells), "k": scal(cells)}
+    grid, vals = build_dual_grid(
+        cells,
+        fields,
+        (walls, {"U": linear(walls), "k": scal(walls)}),
+        (inlet, {"U": linear(inlet), "k": scal(inlet)}),
+        (outlet, {"U": linear(outlet), "k": scal(outlet)}),
+        xn,
+        hn,
+    )
+    flow = StructuredFieldFlow(grid, vals.pop("U"), vals)
+    pts = random_interior(geom, 3000, seed=9)
+    np.testing.assert_allclose(flow.sample("k", pts), scal(pts), atol=1e-12)
