@@ -327,10 +327,19 @@ class StructuredFieldFlow:
             vals = vals[..., None]
         pts = np.ascontiguousarray(points, dtype=float)
         out = np.empty((pts.shape[0], vals.shape[2]))
-        dummy = np.empty((1, vals.shape[2], 3))
         g = self.grid
         _interp_kernel(
-            pts, g.xcol, g.ecol, g.px, g.py, vals, g.x_nodes, g.h_nodes, out, dummy, False
+            pts,
+            g.xcol,
+            g.ecol,
+            g.px,
+            g.py,
+            vals,
+            g.x_nodes,
+            g.h_nodes,
+            out,
+            self._rec,
+            self._tensor,
         )
         return out
 
