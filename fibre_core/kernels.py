@@ -360,8 +360,8 @@ def flexible_step(
                     dmat[3 + r, 3 + r] = 1.0
                     sol[3 + r, 6] = 0.0
             if i > 0:
-                # D -= Lo Q_{i-1}; r -= Lo g_{i-1}
-                for r in range(6):
+                # D -= Lo Q_{i-1}; r -= Lo g_{i-1} (constraint rows of Lo are diagonal)
+                for r in range(3):
                     for c in range(6):
                         acc = 0.0
                         for q in range(6):
@@ -371,6 +371,11 @@ def flexible_step(
                     for q in range(6):
                         acc += lo[r, q] * gvec[i - 1, q]
                     sol[r, 6] -= acc
+                for r in range(3, 6):
+                    dr = lo[r, r]
+                    for c in range(6):
+                        dmat[r, c] -= dr * qmat[i - 1, r, c]
+                    sol[r, 6] -= dr * gvec[i - 1, r]
             for r in range(6):
                 for c in range(6):
                     sol[r, c] = up[r, c]
