@@ -46,14 +46,6 @@ def _search(arr, v):
 
 
 @njit(cache=True, error_model="numpy")
-def _height(xn, hn, x):
-    i = _search(xn, x)
-    s = (x - xn[i]) / (xn[i + 1] - xn[i])
-    s = min(max(s, 0.0), 1.0)
-    return hn[i] + s * (hn[i + 1] - hn[i])
-
-
-@njit(cache=True, error_model="numpy")
 def _near(arr, v, guess):
     """Like :func:`_search`, trying ``guess`` and its neighbours first (O(1) when coherent)."""
     last = arr.shape[0] - 2

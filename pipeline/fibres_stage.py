@@ -33,6 +33,7 @@ from fibre_core.orientation import (
 from geometry.contraction import Contraction
 
 from .config import Case, ConfigError
+from .runfolder import write_rows
 
 #: Fluid density of water (kg/m^3): mu = rho nu for the drag law.
 WATER_DENSITY = 998.2
@@ -176,10 +177,7 @@ def _write_population(out: Path, rows, summary, res, case: Case) -> None:
     from .vtk_out import write_trajectories
 
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "fibres.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_rows(out / "fibres.csv", rows)
     fo = summary.pop("fopd", None)
     with open(out / "fopd.csv", "w", newline="") as fh:
         w = csv.writer(fh)

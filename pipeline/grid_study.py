@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 from .config import Case, with_overrides
-from .runfolder import RunFolder
+from .runfolder import RunFolder, write_rows
 from .stages import run_flow
 
 LEVELS = ("20k", "40k", "60k", "85k", "105k")
@@ -45,10 +44,7 @@ def grid_study(case: Case, runs: Path, progress: bool = True, levels=LEVELS) -> 
         r["umax_change_vs_finest"] = r["outlet_umax"] / ref - 1.0
     out = runs / f"{case.name}-grid-study"
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "grid_study.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_rows(out / "grid_study.csv", rows)
     (out / "grid_study.json").write_text(json.dumps(rows, indent=2) + "\n")
     for r in rows:
         print(

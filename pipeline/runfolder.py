@@ -10,6 +10,7 @@ and the next run redoes it. A stage reruns when its input hash changed.
 
 from __future__ import annotations
 
+import csv
 import importlib.metadata
 import json
 import os
@@ -38,6 +39,14 @@ def write_json(path: Path, data) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
     os.replace(tmp, path)
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """Write dict rows as CSV (header from the first row's keys)."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
 
 
 def openfoam_version() -> str | None:

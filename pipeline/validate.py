@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -12,22 +11,15 @@ from fibre_core import theory, validation
 from fibre_core.fibres import FibreProperties
 
 from .figures import plt
-from .runfolder import write_json
+from .runfolder import write_json, write_rows
 from .vtk_out import write_series
-
-
-def _write_rows(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def shear(out: Path | None) -> list[dict]:
     rows = validation.shear_orbits()
     if out is None:
         return rows
-    _write_rows(out / "shear_periods.csv", rows)
+    write_rows(out / "shear_periods.csv", rows)
     n = np.array([r["segments"] for r in rows])
     nn = np.linspace(1, n.max(), 200)
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -59,7 +51,7 @@ def shear(out: Path | None) -> list[dict]:
 def extension(out: Path | None) -> list[dict]:
     rows = validation.extension_angles()
     if out is not None:
-        _write_rows(out / "extension_angles.csv", rows)
+        write_rows(out / "extension_angles.csv", rows)
     return rows
 
 
@@ -76,7 +68,7 @@ def buckling(out: Path | None) -> dict:
     }
     if out is None:
         return result
-    _write_rows(out / "buckling_scan.csv", rows)
+    write_rows(out / "buckling_scan.csv", rows)
     write_json(out / "buckling.json", result)
     h = res.history.arrays()
     k = 1  # the second most flexible fibre: buckled but not folded
