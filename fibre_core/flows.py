@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from .contact import Walls
+from .flow_form import FLOW_CONTRACTION, FLOW_LINEAR, FlowForm
 
 
 def _wall_gap(walls, points):
@@ -91,6 +92,10 @@ class LinearFlow:
         return _linear_eval(
             np.ascontiguousarray(points, dtype=float), g, np.asarray(self.u0, float)
         )
+
+    def kernel_form(self) -> FlowForm:
+        g = np.asarray(self.gradient, dtype=float).reshape(9)
+        return FlowForm(FLOW_LINEAR, np.concatenate([g, np.asarray(self.u0, float)]))
 
     def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
         if self.walls is None:
@@ -173,6 +178,11 @@ class ContractionFlow:
         grad[:, 0, 1] = gxy
         grad[:, 1, 0] = gxy
         return u, grad
+
+    def kernel_form(self) -> FlowForm:
+        q = self.flow_rate / self.span
+        params = [q, q / (2.0 * self.half_angle), self.apex, self.inlet_height]
+        return FlowForm(FLOW_CONTRACTION, np.array(params, dtype=float))
 
     def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
         half = 0.5 * self.height(points[:, 0])

@@ -18,10 +18,25 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .contact import NO_CONTACT, NO_WALLS, ContactModel
-from .fibres import ACTIVE, REACHED, STALLED, WALL_CONTACT, FibreState
-from .flexible import flexible_step, joint_gaps, max_joint_angles
+from .fibres import ACTIVE, STALLED, WALL_CONTACT, FibreState
+from .flexible import joint_gaps, max_joint_angles
+from .flow_form import FLOW_PRECOMPUTED, flow_form
 from .flows import check_flow_values
-from .kernels import gather_points, rigid_positions, rigid_step
+from .fused_step import (
+    MAX_DEFECT,  # noqa: F401 - re-exported
+    MAX_ROTATION_PER_STEP,  # noqa: F401 - re-exported
+    OUT_BAD,
+    OUT_DEFECT,
+    OUT_OMEGA,
+    OUT_POINTS,
+    OUT_SEG_STEPS,
+    OUT_STEPS,
+    OUT_T,
+    STAGE_FLOW,
+    STAGE_POINTS,
+    STAGE_STEP,
+    advance_block,
+)
 from .progress import ProgressReport
 
 
@@ -29,14 +44,15 @@ class InstabilityError(RuntimeError):
     """The time step is too large: the solution blew up or became inaccurate."""
 
 
-#: Largest rotation of a segment in one step (rad) before dt is declared too large.
-MAX_ROTATION_PER_STEP = 0.5
 #: Every how many steps the flow values are checked in full (NaN anywhere). In between,
 #: a non-finite value reaches the fibre state within the step and is caught there, then
 #: attributed to the flow by the full check.
 FULL_FLOW_CHECK_EVERY = 64
-#: Largest joint defect before correction, in sphere diameters.
-MAX_DEFECT = 5e-2
+#: Stand-ins for the fluctuation state of a run without dispersion (planar shapes).
+NO_DISPERSION = (
+    np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((1, 2, 2)), np.zeros((1, 2)), np.zeros((1, 2)),
+    np.zeros((1, 1)),
+)  # fmt: skip
 
 
 @dataclass
@@ -134,13 +150,21 @@ def simulate(
     dispersion=None,
     contact: ContactModel | None = None,
     stall_time: float | None = None,
+    profile: bool = False,
 ) -> Result:
     """Advance ``state`` in place until ``t_end`` or until every fibre has stopped.
+
+    The steps run in compiled blocks (:func:`fibre_core.fused_step.advance_block`);
+    Python runs between blocks only (snapshots, progress, stall checks, refreshes of the
+    turbulence statistics).
 
     Parameters
     ----------
     state : FibreState
     flow : object with ``evaluate(points)`` and ``contains(points, radius)``
+        With ``kernel_form()`` (the flows of :mod:`fibre_core.flows` and the mesh
+        interpolator) the flow is evaluated inside the compiled step; otherwise in
+        Python at every step.
     dt : float
         Time step (s).
     t_end : float
@@ -168,13 +192,17 @@ def simulate(
     progress : bool
         Show progress as the mean fibre progress in x towards ``x_end`` (steps without
         ``x_end``): a bar on a terminal, one plain line per 10 % otherwise.
+    profile : bool
+        Time the flow evaluation apart (``Result.flow_time_s``; one extra compiled call
+        per step): for benchmarks. Without it ``step_time_s`` holds the whole compiled
+        step, flow included.
     """
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
     if not (t_end > 0):
         raise ValueError(f"t_end must be positive, got {t_end!r}")
     p = state.props
-    d, mu, nu, m, inertia = p.diameter, p.mu, p.viscosity, p.mass, p.inertia
+    d = p.diameter
     rid, fid = state.rigid_ids, state.flexible_ids
     nseg_r = np.ascontiguousarray(state.nseg[rid])
     nseg_f = np.ascontiguousarray(state.nseg[fid])
@@ -182,25 +210,37 @@ def simulate(
     off_r = np.zeros(rid.size, dtype=np.int64)
     off_f = np.zeros(fid.size, dtype=np.int64)
     defect = np.zeros(fid.size)
-    rbuf = np.zeros((rid.size, state.n_max, 3))
     # wall contact: walls of the flow, contact parameters, per-block outputs
     walls_obj = getattr(flow, "walls", None) if contact is not None else None
+    if contact is not None and walls_obj is None:
+        raise ValueError("a contact model needs a flow with walls (flow.walls is None)")
     walls = walls_obj.arrays() if walls_obj is not None else NO_WALLS
-    cp = contact.params(d, m) if contact is not None else NO_CONTACT
+    cp = contact.params(d, p.mass) if contact is not None else NO_CONTACT
     touch_r = np.zeros(rid.size, dtype=np.int8)
     touch_f = np.zeros(fid.size, dtype=np.int8)
     gap_r = np.full(rid.size, np.inf)
     gap_f = np.full(fid.size, np.inf)
     nsub_f = np.ones(fid.size, dtype=np.int64)  # sub-steps of each chain (at a wall)
     in_contact = np.zeros(state.n_fibres, dtype=bool)
-    if contact is not None and walls_obj is None:
-        raise ValueError("a contact model needs a flow with walls (flow.walls is None)")
+    # the flow as the compiled step takes it, or evaluated here (any other flow, and the
+    # former rejection at the walls)
+    form = flow_form(flow)
+    python_flow = form.kind == FLOW_PRECOMPUTED or (check_walls and contact is None)
+    total = max(int(state.nseg.sum()), 1)
+    points, u, grad = np.zeros((total, 3)), np.zeros((total, 3)), np.zeros((total, 3, 3))
+    hint = np.zeros((total, 2), dtype=np.int64)
+    props = np.array([d, p.mu, p.viscosity, p.mass, p.inertia])
+    out = np.zeros(7)
+    xi_t, xi_r, chol, drift, uc, w_fl = NO_DISPERSION
+    disp_mode, normals, a_t, a_r, sig = 0, np.zeros((1, 1, 3)), *np.zeros((3, 1))
+    if dispersion is not None:
+        disp_mode, xi_t, xi_r, chol, drift, uc, w_fl = dispersion.kernel_state()
+    dirs = np.zeros((state.n_fibres, 3))
     n_steps = int(math.ceil(t_end / dt - 1e-9))
     every = None if record_interval is None else max(1, int(round(record_interval / dt)))
     hist = History()
     hist.add(0.0, state)
     max_gap = float(joint_gaps(state.f_pos, state.f_dir, nseg_f, d).max()) if fid.size else 0.0
-    max_defect = 0.0
     t = 0.0
     flow_time = step_time = wall_time = disp_time = 0.0
     seg_steps = 0
@@ -211,115 +251,82 @@ def simulate(
     x_ref, t_ref = x_start.copy(), np.zeros(state.n_fibres)
     bar = ProgressReport(desc, progress, position=position)
     flow_name = getattr(flow, "name", type(flow).__name__)
+    events = [e for e in (every, 200 if progress else 0, stall_every) if e]
+    x_stop = math.inf if x_end is None else float(x_end)
     step = 0
-    for step in range(1, n_steps + 1):
+
+    def block(stage, k, precomputed):
+        advance_block(
+            stage, k, t, dt, x_stop, precomputed, contact is not None,
+            state.status, state.t_stop, state.wall_touches, state.wall_time,
+            state.wall_gap_min, in_contact, rid, fid,
+            state.r_centre, state.r_dir, state.r_vel, state.r_omega, nseg_r, off_r,
+            state.f_pos, state.f_dir, state.f_vel, state.f_omega, nseg_f, kb_f, off_f, props,
+            *form, hint, disp_mode, normals, a_t, a_r, sig, xi_t, xi_r, chol, drift, uc, w_fl,
+            dirs, walls, cp, touch_r, gap_r, touch_f, gap_f, nsub_f, defect,
+            points, u, grad, out,
+        )  # fmt: skip
+
+    while step < n_steps:
         active = state.status == ACTIVE
         if not active.any():
-            step -= 1
             break
-        # 1. sphere centres of the active fibres
-        rigid_positions(state.r_centre, state.r_dir, nseg_r, d, rbuf)
-        pts_r = gather_points(rbuf, nseg_r, active[rid], off_r)
-        pts_f = gather_points(state.f_pos, nseg_f, active[fid], off_f)
-        off_f[off_f >= 0] += pts_r.shape[0]
-        points = (
-            np.concatenate([pts_r, pts_f])
-            if fid.size and rid.size
-            else (pts_r if rid.size else pts_f)
-        )
-        t_wall = time.perf_counter()
-        if check_walls and contact is None:
-            # the former rejection: a fibre touching a wall stops where it touched
-            inside = flow.contains(points, 0.5 * d)
-            if not inside.all():
-                act_r, act_f = off_r >= 0, off_f >= 0
-                owner = np.concatenate(
-                    [np.repeat(rid[act_r], nseg_r[act_r]), np.repeat(fid[act_f], nseg_f[act_f])]
-                )
-                hit = np.unique(owner[~inside])
-                state.status[hit] = WALL_CONTACT
-                state.t_stop[hit] = t
-                state.wall_touches[hit] = 1
-                off_r[state.status[rid] != ACTIVE] = -1
-                off_f[state.status[fid] != ACTIVE] = -1
-        wall_time += time.perf_counter() - t_wall
-        # 2. flow at the sphere centres
+        # the block runs to the next snapshot, progress line or stall check
+        k = n_steps - step
+        for e in events:
+            k = min(k, e - step % e)
+        if python_flow or profile:
+            k = 1
         t0 = time.perf_counter()
-        u, grad = flow.evaluate(points)
-        if step % FULL_FLOW_CHECK_EVERY == 1:
-            check_flow_values(flow_name, points, u, grad)
-        u = np.ascontiguousarray(u, dtype=np.float64)
-        grad = np.ascontiguousarray(grad, dtype=np.float64)
-        t_mid = time.perf_counter()
         if dispersion is not None:
-            # 2b. turbulent fluctuations of each fibre, added to the mean flow it sees
-            dispersion.advance(flow, state, active, dt)
-            if not u.flags.writeable:
-                u, grad = u.copy(), grad.copy()
-            dispersion.apply(points, rid, off_r, nseg_r, u, grad)
-            dispersion.apply(points, fid, off_f, nseg_f, u, grad)
+            k, normals, a_t, a_r, sig = dispersion.prepare_block(flow, state, active, dt, k)
         t1 = time.perf_counter()
-        # 3-5. forces, constraints with wall contact, and update (compiled, all fibres)
-        if rid.size:
-            rigid_step(
-                state.r_centre, state.r_dir, state.r_vel, state.r_omega, nseg_r, off_r,
-                u, grad, d, mu, nu, m, inertia, dt, walls, cp, touch_r, gap_r,
-            )  # fmt: skip
-        if fid.size:
-            flexible_step(
-                state.f_pos, state.f_dir, state.f_vel, state.f_omega, nseg_f, kb_f, off_f,
-                u, grad, d, mu, nu, m, inertia, dt, defect, walls, cp, touch_f, gap_f, nsub_f,
-            )  # fmt: skip
-        t += dt
-        seg_steps += points.shape[0]
-        t2 = time.perf_counter()
-        flow_time += t_mid - t0
-        disp_time += t1 - t_mid
-        step_time += t2 - t1
-        if contact is not None:
-            # contact episodes and time in contact of the fibres advanced in this step
-            now = np.zeros(state.n_fibres, dtype=bool)
-            now[rid] = (touch_r > 0) & (off_r >= 0)
-            now[fid] = (touch_f > 0) & (off_f >= 0)
-            state.wall_touches += now & ~in_contact
-            state.wall_time[now] += dt
-            in_contact = now
-            if rid.size:
-                np.minimum(state.wall_gap_min[rid], gap_r, out=gap_r)
-                state.wall_gap_min[rid] = gap_r
-            if fid.size:
-                np.minimum(state.wall_gap_min[fid], gap_f, out=gap_f)
-                state.wall_gap_min[fid] = gap_f
-        # 6. stability: detect blow-up before anything is passed on
-        om = 0.0
-        if rid.size:
-            om = float(np.abs(state.r_omega).max())
-        if fid.size:
-            # rotation per (sub-)step: chains sub-stepped at a wall turn by omega dt / m
-            om_f = np.abs(state.f_omega).max(axis=(1, 2))
-            om = max(om, float((om_f / nsub_f).max()))
-            max_defect = max(max_defect, float(defect.max()))
-        bad = (
-            not math.isfinite(om) or om * dt > MAX_ROTATION_PER_STEP or max_defect > MAX_DEFECT * d
-        )
-        if bad or (rid.size and not np.isfinite(state.r_centre).all()):
+        disp_time += t1 - t0
+        precomputed = python_flow or profile
+        if python_flow:
+            block(STAGE_POINTS, 1, False)
+            n = int(out[OUT_POINTS])
+            pts = points[:n]
+            if check_walls and contact is None:
+                _reject_at_walls(flow, state, pts, rid, fid, nseg_r, nseg_f, off_r, off_f, t)
+            t2 = time.perf_counter()
+            fu, fg = flow.evaluate(pts)
+            if step % FULL_FLOW_CHECK_EVERY == 0:
+                check_flow_values(flow_name, pts, fu, fg)
+            u[:n], grad[:n] = fu, fg
+            t3 = time.perf_counter()
+            wall_time += t2 - t1
+            flow_time += t3 - t2
+            t1 = t3
+        elif profile:
+            block(STAGE_FLOW, 1, False)
+            t2 = time.perf_counter()
+            flow_time += t2 - t1
+            t1 = t2
+        # flow -> forces -> constraints and contact -> update, k steps, compiled
+        block(STAGE_STEP, k, precomputed)
+        step_time += time.perf_counter() - t1
+        done = int(out[OUT_STEPS])
+        step += done
+        t = float(out[OUT_T])
+        seg_steps += int(out[OUT_SEG_STEPS])
+        if out[OUT_BAD]:
             bar.close()
-            check_flow_values(flow_name, points, u, grad)  # a bad flow is named as such
-            safe = _safe_dt(dt, grad, om if math.isfinite(om) else 0.0)
+            n = int(out[OUT_POINTS])
+            check_flow_values(flow_name, points[:n], u[:n], grad[:n])  # a bad flow is named
+            om = float(out[OUT_OMEGA])
+            safe = _safe_dt(dt, grad[:n], om if math.isfinite(om) else 0.0)
             raise InstabilityError(
                 f"dt = {dt:.3g} s is too large for stability at t = {t:.4g} s "
                 f"(segment rotation {om * dt:.3g} rad per step, joint defect "
-                f"{max_defect / d:.3g} d); use dt <= {safe:.3g} s"
+                f"{out[OUT_DEFECT] / d:.3g} d); use dt <= {safe:.3g} s"
             )
-        # 7. stop conditions: the centre passed x_end; no progress in x
+        if done < k:  # every fibre stopped within the block
+            break
+        # stop: no progress in x over the stall time
         cen_x = None
-        if x_end is not None:
-            cen_x = state.centres()[:, 0]
-            reached = (state.status == ACTIVE) & (cen_x >= x_end)
-            state.status[reached] = REACHED
-            state.t_stop[reached] = t
         if stall_every and step % stall_every == 0:
-            cen_x = state.centres()[:, 0] if cen_x is None else cen_x
+            cen_x = state.centres()[:, 0]
             moved = cen_x > x_ref + d
             x_ref[moved], t_ref[moved] = cen_x[moved], t
             stuck = (state.status == ACTIVE) & (t - t_ref > stall_time)
@@ -333,6 +340,7 @@ def simulate(
         if progress and step % 200 == 0:
             n_act = int((state.status == ACTIVE).sum())
             if x_end is not None:
+                cen_x = state.centres()[:, 0] if cen_x is None else cen_x
                 frac = x_progress(cen_x, x_start, x_end, state.status != ACTIVE)
             else:
                 frac = step / n_steps
@@ -350,13 +358,13 @@ def simulate(
         max_gap = max(max_gap, float(joint_gaps(state.f_pos, state.f_dir, nseg_f, d).max()))
     if not hist.times or hist.times[-1] != t:
         hist.add(t, state)
-    res = Result(
+    return Result(
         state=state,
         history=hist,
         time=t,
         steps=step,
         max_joint_gap=max_gap,
-        max_joint_defect=max_defect,
+        max_joint_defect=float(out[OUT_DEFECT]),
         wall_time_s=time.perf_counter() - t_start,
         flow_time_s=flow_time,
         wall_check_time_s=wall_time,
@@ -366,7 +374,24 @@ def simulate(
         contact=contact,
         stalled_at_time_limit=stalled_at_limit,
     )
-    return res
+
+
+def _reject_at_walls(flow, state, points, rid, fid, nseg_r, nseg_f, off_r, off_f, t):
+    """The former rejection: a fibre with a sphere outside the fluid stops where it touched
+    (status ``WALL_CONTACT``; its offset set to -1, its rows left in place)."""
+    inside = flow.contains(points, 0.5 * state.props.diameter)
+    if inside.all():
+        return
+    act_r, act_f = off_r >= 0, off_f >= 0
+    owner = np.concatenate(
+        [np.repeat(rid[act_r], nseg_r[act_r]), np.repeat(fid[act_f], nseg_f[act_f])]
+    )
+    hit = np.unique(owner[~inside])
+    state.status[hit] = WALL_CONTACT
+    state.t_stop[hit] = t
+    state.wall_touches[hit] = 1
+    off_r[state.status[rid] != ACTIVE] = -1
+    off_f[state.status[fid] != ACTIVE] = -1
 
 
 def x_progress(x_centre, x_start, x_end: float, stopped) -> float:

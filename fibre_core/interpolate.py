@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from .contact import Walls
+from .flow_form import FLOW_FIELD, FlowForm
 
 
 @njit(cache=True, error_model="numpy")
@@ -315,6 +316,13 @@ class StructuredFieldFlow:
             self._tensor,
         )
         return u, grad
+
+    def kernel_form(self) -> FlowForm:
+        g, pk = self.grid, self._pack
+        return FlowForm(
+            FLOW_FIELD, np.zeros(1), g.xcol, g.ecol, pk[:, :, 0], pk[:, :, 1], pk[:, :, 2:4],
+            g.x_nodes, g.h_nodes, self._rec, self._tensor,
+        )  # fmt: skip
 
     def sample(self, name: str, points: np.ndarray) -> np.ndarray:
         """Interpolated values ``(n, ncomp)`` of another field at ``points``."""

@@ -379,11 +379,16 @@ class Dispersion:
         self.sig_w[idx] = np.sqrt(var / length**2) if m.rotation else 0.0
         self._d_r[idx] = self.sig_w[idx] ** 2 * self.tau[idx]
 
-    def advance(self, flow, state, active: np.ndarray, dt: float) -> None:
-        """Advance the fluctuations of the ``active`` fibres by ``dt`` (s)."""
+    def prepare_block(self, flow, state, active: np.ndarray, dt: float, k_max: int):
+        """The inputs of up to ``k_max`` steps ``dt`` (s) of the OU processes, advanced in
+        :func:`fibre_core.fused_step.advance_block`: ``(k, normals (k, nf, c), a_t, a_r,
+        sig)``. The statistics are refreshed first when due (every ``refresh_every``
+        steps, at the centres of the ``active`` fibres); a block never spans a refresh.
+        ``normals`` are the draws of ``k`` single steps in order (one stream)."""
         if self._steps % self.refresh_every == 0:
             self.refresh(flow, state.centres(), active)
-        self._steps += 1
+        k = min(int(k_max), self.refresh_every - self._steps % self.refresh_every)
+        self._steps += k
         m = self.model
         nf = self.lengths.size
         a_t = np.exp(-dt / self.t_l)
@@ -393,27 +398,18 @@ class Dispersion:
         else:
             a_r = np.exp(-dt / self.tau)
             sig = self.sig_w
-        if m.three_d:
-            normals = self.rng.standard_normal((nf, 5))
-            e = state.end_to_end()
-            dirs = e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
-            ou_advance_3d(
-                self.xi_t, self.xi_r, dirs, normals, a_t, a_r, self.chol, self.drift, sig,
-                active, self.uc, self.omega,
-            )  # fmt: skip
-            return
-        normals = self.rng.standard_normal((nf, 3))
-        ou_advance(
-            self.xi_t, self.xi_r, normals, a_t, a_r, self.chol, self.drift, sig,
-            active, self.uc, self.omega,
-        )  # fmt: skip
+        normals = self.rng.standard_normal((k, nf, 5 if m.three_d else 3))
+        return k, normals, a_t, a_r, sig
 
-    def apply(self, points, ids, offset, nseg, u, grad) -> None:
-        """Add the current fluctuations at the points of fibres ``ids`` (see kernel)."""
+    def kernel_state(self):
+        """``(mode, xi_t, xi_r (nf, 1 | 3), chol, drift, uc, omega (nf, 1 | 3))``: the
+        fluctuation state as :func:`fibre_core.fused_step.advance_block` takes it (views:
+        updated in place); mode 1 planar, 2 three-dimensional."""
+        nf = self.lengths.size
         if self.model.three_d:
-            add_rigid_fluctuation_3d(points, ids, offset, nseg, self.uc, self.omega, u, grad)
-        else:
-            add_rigid_fluctuation(points, ids, offset, nseg, self.uc, self.omega, u, grad)
+            return 2, self.xi_t, self.xi_r, self.chol, self.drift, self.uc, self.omega
+        xi_r, om = self.xi_r.reshape(nf, 1), self.omega.reshape(nf, 1)
+        return 1, self.xi_t, xi_r, self.chol, self.drift, self.uc, om
 
     def rotary_diffusivities(self) -> np.ndarray:
         """``D_r = <omega^2> tau`` (rad^2/s, per in-plane component) of each fibre, as last
@@ -439,6 +435,10 @@ class HomogeneousTurbulence:
 
     def evaluate(self, points):
         return self.flow.evaluate(points)
+
+    def kernel_form(self):
+        get = getattr(self.flow, "kernel_form", None)
+        return get() if get is not None else None
 
     def contains(self, points, radius):
         return self.flow.contains(points, radius)

@@ -1,0 +1,301 @@
+"""The time step of a whole population as one compiled call per block of steps (issue 14).
+
+:func:`advance_block` runs up to ``k`` steps of every active fibre without returning to
+Python. Each step reads top to bottom:
+
+1. sphere centres of the active fibres (rigid chains from centre and direction);
+2. flow at the centres: cell location and interpolation of ``U`` and ``grad U`` for the
+   structured-mesh field (:mod:`fibre_core.interpolate`), or the closed forms of the
+   linear and ideal-contraction flows (:mod:`fibre_core.flows`);
+3. turbulent fluctuations: the exact OU update of each fibre's state and the rigid-body
+   fluctuation added to the velocity it sees (:mod:`fibre_core.turbulence_kernels`);
+4. forces, constraints with wall contact, and update (:func:`fibre_core.kernels.rigid_step`,
+   :func:`fibre_core.flexible.flexible_step`);
+5. contact episodes and time in contact, stability checks, fibres reaching ``x_end``.
+
+Python (:func:`fibre_core.integrate.simulate`) runs between blocks only: at snapshots,
+progress lines, stall checks and refreshes of the turbulence statistics. The same
+operations in the same order as the former per-stage loop: the reference runs of
+``tests/test_kernel_golden.py`` are reproduced to round-off.
+
+Flows describe themselves to the kernel with ``kernel_form()`` (:mod:`fibre_core.flow_form`);
+a flow without one is evaluated in Python at each step.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .fibres import ACTIVE, REACHED
+from .flexible import flexible_step
+from .flow_form import FLOW_CONTRACTION, FLOW_FIELD, FLOW_LINEAR
+from .interpolate import _velocity_kernel
+from .kernels import rigid_step
+from .turbulence_kernels import (
+    add_rigid_fluctuation,
+    add_rigid_fluctuation_3d,
+    ou_advance,
+    ou_advance_3d,
+)
+
+#: Stages of :func:`advance_block`: full steps; sphere centres and flow only (profiling);
+#: sphere centres only (the flow is then evaluated in Python).
+STAGE_STEP, STAGE_FLOW, STAGE_POINTS = 0, 1, 2
+#: ``out`` slots of :func:`advance_block`.
+OUT_STEPS, OUT_T, OUT_POINTS, OUT_SEG_STEPS, OUT_OMEGA, OUT_DEFECT, OUT_BAD = range(7)
+#: Code in ``out[OUT_BAD]``: an unstable step (a non-finite flow value ends up there too:
+#: the caller then names the flow).
+BAD_STEP = 2.0
+#: Largest rotation of a segment in one step (rad) before dt is declared too large.
+MAX_ROTATION_PER_STEP = 0.5
+#: Largest joint defect before correction, in sphere diameters.
+MAX_DEFECT = 5e-2
+
+
+@njit(cache=True, error_model="numpy")
+def _gather(status, rid, fid, r_centre, r_dir, nseg_r, f_pos, nseg_f, d, off_r, off_f, points):
+    """Sphere centres of the active fibres into ``points``, rigid then flexible; fills the
+    offsets (-1: inactive). Returns the number of points."""
+    total = 0
+    for b in range(rid.shape[0]):
+        if status[rid[b]] == ACTIVE:
+            off_r[b] = total
+            n = nseg_r[b]
+            for i in range(n):
+                s = (i - 0.5 * (n - 1)) * d
+                for c in range(3):
+                    points[total + i, c] = r_centre[b, c] + s * r_dir[b, c]
+            total += n
+        else:
+            off_r[b] = -1
+    for b in range(fid.shape[0]):
+        if status[fid[b]] == ACTIVE:
+            off_f[b] = total
+            for i in range(nseg_f[b]):
+                for c in range(3):
+                    points[total + i, c] = f_pos[b, i, c]
+            total += nseg_f[b]
+        else:
+            off_f[b] = -1
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def _flow_values(kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint, points, n, u, grad):
+    """Velocity ``u (n, 3)`` and gradient ``grad (n, 3, 3)`` at ``points[:n]`` (see FlowForm)."""
+    if kind == FLOW_LINEAR:
+        for k in range(n):
+            for i in range(3):
+                acc = fp[9 + i]
+                for j in range(3):
+                    acc += fp[3 * i + j] * points[k, j]
+                    grad[k, i, j] = fp[3 * i + j]
+                u[k, i] = acc
+    elif kind == FLOW_CONTRACTION:
+        q, kq, apex, h_in = fp[0], fp[1], fp[2], fp[3]
+        for k in range(n):
+            x, y = points[k, 0], points[k, 1]
+            for i in range(3):
+                for j in range(3):
+                    grad[k, i, j] = 0.0
+            u[k, 2] = 0.0
+            if x >= 0.0:
+                bx = x - apex
+                r2 = bx * bx + y * y
+                r4 = r2 * r2
+                u[k, 0] = -kq * bx / r2
+                u[k, 1] = -kq * y / r2
+                gxx = -kq * (y * y - bx * bx) / r4
+                gxy = 2.0 * kq * bx * y / r4
+                grad[k, 0, 0] = gxx
+                grad[k, 1, 1] = -gxx
+                grad[k, 0, 1] = gxy
+                grad[k, 1, 0] = gxy
+            else:
+                u[k, 0] = q / h_in
+                u[k, 1] = 0.0
+    elif kind == FLOW_FIELD:
+        _velocity_kernel(
+            points[:n], xcol, ecol, px, py, uv, xn, hn, u[:n], grad[:n], hint, rec, tensor
+        )
+
+
+@njit(cache=True, error_model="numpy")
+def _directions(status, rid, fid, r_dir, nseg_r, f_pos, f_dir, nseg_f, d, dirs):
+    """Unit end-to-end directions ``dirs (nf, 3)`` (as ``FibreState.end_to_end``)."""
+    for b in range(rid.shape[0]):
+        f = rid[b]
+        scale = (max(nseg_r[b], 2) - 1) * 1.0
+        e0, e1, e2 = r_dir[b, 0] * scale * d, r_dir[b, 1] * scale * d, r_dir[b, 2] * scale * d
+        nn = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 1e-300)
+        dirs[f, 0], dirs[f, 1], dirs[f, 2] = e0 / nn, e1 / nn, e2 / nn
+    for b in range(fid.shape[0]):
+        f = fid[b]
+        n = nseg_f[b]
+        if n == 1:
+            e0, e1, e2 = f_dir[b, 0, 0] * d, f_dir[b, 0, 1] * d, f_dir[b, 0, 2] * d
+        else:
+            e0 = f_pos[b, n - 1, 0] - f_pos[b, 0, 0]
+            e1 = f_pos[b, n - 1, 1] - f_pos[b, 0, 1]
+            e2 = f_pos[b, n - 1, 2] - f_pos[b, 0, 2]
+        nn = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 1e-300)
+        dirs[f, 0], dirs[f, 1], dirs[f, 2] = e0 / nn, e1 / nn, e2 / nn
+
+
+@njit(cache=True, error_model="numpy")
+def advance_block(
+    stage, k_steps, t, dt, x_end, precomputed, contact_on,
+    status, t_stop, touches, wall_time, gap_min, in_contact, rid, fid,
+    r_centre, r_dir, r_vel, r_omega, nseg_r, off_r,
+    f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, props,
+    kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint,
+    disp_mode, normals, a_t, a_r, sig, xi_t, xi_r, chol, drift, uc, w_fl, dirs,
+    walls, cp, touch_r, gap_r, touch_f, gap_f, nsub_f, defect,
+    points, u, grad, out,
+):  # fmt: skip
+    """Advance the population by up to ``k_steps`` steps ``dt`` (s) from time ``t`` (s).
+
+    Parameters
+    ----------
+    stage : int
+        ``STAGE_STEP``: full steps; ``STAGE_FLOW``: sphere centres and flow only;
+        ``STAGE_POINTS``: sphere centres only (``out[OUT_POINTS]`` of them).
+    precomputed : bool
+        The first step takes ``points``, ``u``, ``grad`` and the offsets as given (a flow
+        evaluated in Python after ``STAGE_POINTS``; then ``k_steps`` must be 1).
+    x_end : float
+        A fibre whose centre passes it stops ``REACHED`` (``inf``: never).
+    status, t_stop, touches, wall_time, gap_min, in_contact : (nf,) arrays
+        Per fibre of the population (``FibreState``), updated in place.
+    rid, fid : (n_rigid,), (n_flexible,) int arrays
+        Population index of each fibre of the rigid and flexible blocks.
+    props : (5,) array
+        Sphere diameter (m), mu (Pa s), nu (m^2/s), sphere mass (kg), moment of inertia.
+    kind ... tensor : the flow (:class:`fibre_core.flow_form.FlowForm`).
+    hint : (>= n, 2) int array
+        Cells found at the last step (the interpolator's starting guesses).
+    disp_mode : int
+        0: no dispersion; 1: planar; 2: 3D. ``normals (k, nf, c)`` the standard normals
+        of each step; ``a_t``, ``a_r``, ``sig`` the OU decay factors and rotation
+        amplitude; ``xi_t``, ``xi_r (nf, 1 | 3)``, ``chol``, ``drift``, ``uc``, ``w_fl
+        (nf, 1 | 3)`` the fluctuation state (:class:`fibre_core.turbulence.Dispersion`);
+        ``dirs (nf, 3)`` scratch.
+    points, u, grad : (>= n_spheres, 3), (., 3), (., 3, 3) buffers.
+    out : (7,) array
+        Out: steps done, time reached, points of the last step, segment-steps done, the
+        last step's largest rotation rate per (sub-)step (rad/s), the largest joint
+        defect (m), and a ``BAD_*`` code (0: none).
+    """
+    d, mu, nu, mass, inertia = props[0], props[1], props[2], props[3], props[4]
+    nf = status.shape[0]
+    out[OUT_BAD] = 0.0
+    seg_steps = 0
+    done = 0
+    n = int(out[OUT_POINTS])
+    for s in range(k_steps):
+        if not (precomputed and s == 0):
+            n_act = 0
+            for f in range(nf):
+                if status[f] == ACTIVE:
+                    n_act += 1
+            if n_act == 0:
+                break
+            # 1. sphere centres of the active fibres
+            n = _gather(status, rid, fid, r_centre, r_dir, nseg_r, f_pos, nseg_f, d, off_r,
+                        off_f, points)  # fmt: skip
+            out[OUT_POINTS] = n
+            if stage == STAGE_POINTS:
+                return
+            # 2. flow at the sphere centres
+            _flow_values(kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint, points,
+                         n, u, grad)  # fmt: skip
+            if stage == STAGE_FLOW:
+                return
+        # 3. turbulent fluctuations of each fibre, added to the mean flow it sees
+        if disp_mode > 0:
+            active = status == ACTIVE
+            if disp_mode == 1:
+                ou_advance(xi_t, xi_r[:, 0], normals[s], a_t, a_r, chol, drift, sig, active,
+                           uc, w_fl[:, 0])  # fmt: skip
+                add_rigid_fluctuation(points, rid, off_r, nseg_r, uc, w_fl[:, 0], u, grad)
+                add_rigid_fluctuation(points, fid, off_f, nseg_f, uc, w_fl[:, 0], u, grad)
+            else:
+                _directions(status, rid, fid, r_dir, nseg_r, f_pos, f_dir, nseg_f, d, dirs)
+                ou_advance_3d(xi_t, xi_r, dirs, normals[s], a_t, a_r, chol, drift, sig,
+                              active, uc, w_fl)  # fmt: skip
+                add_rigid_fluctuation_3d(points, rid, off_r, nseg_r, uc, w_fl, u, grad)
+                add_rigid_fluctuation_3d(points, fid, off_f, nseg_f, uc, w_fl, u, grad)
+        # 4. forces, constraints with wall contact, and update (all fibres)
+        if rid.shape[0]:
+            rigid_step(r_centre, r_dir, r_vel, r_omega, nseg_r, off_r, u, grad, d, mu, nu,
+                       mass, inertia, dt, walls, cp, touch_r, gap_r)  # fmt: skip
+        if fid.shape[0]:
+            flexible_step(f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, u, grad, d,
+                          mu, nu, mass, inertia, dt, defect, walls, cp, touch_f, gap_f,
+                          nsub_f)  # fmt: skip
+        t += dt
+        seg_steps += n
+        done += 1
+        # 5. contact episodes, time in contact and the smallest gap of each fibre
+        if contact_on:
+            for b in range(rid.shape[0]):
+                _contact_books(rid[b], touch_r[b] > 0 and off_r[b] >= 0, gap_r[b], dt,
+                               touches, wall_time, gap_min, in_contact)  # fmt: skip
+                gap_r[b] = gap_min[rid[b]]
+            for b in range(fid.shape[0]):
+                _contact_books(fid[b], touch_f[b] > 0 and off_f[b] >= 0, gap_f[b], dt,
+                               touches, wall_time, gap_min, in_contact)  # fmt: skip
+                gap_f[b] = gap_min[fid[b]]
+        # stability: detect blow-up before anything is passed on
+        om = 0.0
+        finite = True
+        for b in range(rid.shape[0]):
+            for c in range(3):
+                om = max(om, abs(r_omega[b, c]))
+                finite = finite and math.isfinite(r_centre[b, c])
+            # max() drops NaN: test it apart
+            finite = finite and math.isfinite(r_omega[b, 0] + r_omega[b, 1] + r_omega[b, 2])
+        for b in range(fid.shape[0]):
+            ob = 0.0
+            for i in range(f_omega.shape[1]):
+                for c in range(3):
+                    ob = max(ob, abs(f_omega[b, i, c]))
+                    finite = finite and math.isfinite(f_omega[b, i, c])
+            om = max(om, ob / nsub_f[b])
+            out[OUT_DEFECT] = max(out[OUT_DEFECT], defect[b])
+        out[OUT_OMEGA] = om if finite else math.inf
+        if not finite or om * dt > MAX_ROTATION_PER_STEP or out[OUT_DEFECT] > MAX_DEFECT * d:
+            out[OUT_BAD] = BAD_STEP
+            break
+        # 6. stop: the centre passed x_end
+        if x_end < math.inf:
+            for b in range(rid.shape[0]):
+                f = rid[b]
+                if status[f] == ACTIVE and r_centre[b, 0] >= x_end:
+                    status[f] = REACHED
+                    t_stop[f] = t
+            for b in range(fid.shape[0]):
+                f = fid[b]
+                if status[f] == ACTIVE:
+                    cx = 0.0
+                    for i in range(nseg_f[b]):
+                        cx += f_pos[b, i, 0]
+                    if cx / nseg_f[b] >= x_end:
+                        status[f] = REACHED
+                        t_stop[f] = t
+    out[OUT_STEPS] = done
+    out[OUT_T] = t
+    out[OUT_SEG_STEPS] = seg_steps
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _contact_books(f, now, gap, dt, touches, wall_time, gap_min, in_contact):
+    """Contact episode (a new touch), time in contact and smallest gap of fibre ``f``."""
+    if now and not in_contact[f]:
+        touches[f] += 1
+    if now:
+        wall_time[f] += dt
+    in_contact[f] = now
+    gap_min[f] = min(gap_min[f], gap)
