@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit
 
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
-from .drag import drag_factor
+from .rigid_forces import sphere_sums
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -222,6 +222,8 @@ def rigid_step(
     for f in range(centre.shape[0]):
         nmax = max(nmax, nseg[f])
     dist = np.empty(nmax)
+    re_buf = np.empty(nmax)
+    cd_buf = np.empty(nmax)
     nrm = np.empty((nmax, 2))
     act = np.zeros(nmax, dtype=np.bool_)
     ctan = np.zeros(nmax)
@@ -253,39 +255,10 @@ def rigid_step(
             wpx = wy * pz - wz * py
             wpy = wz * px - wx * pz
             wpz = wx * py - wy * px
-            a_sum = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            fx = fy = fz = 0.0
-            gx = gy = gz = 0.0
-            ox = oy = oz = 0.0
-            for i in range(n):
-                s = (i - 0.5 * (n - 1)) * d
-                vx = vel[f, 0] + s * wpx
-                vy = vel[f, 1] + s * wpy
-                vz = vel[f, 2] + s * wpz
-                ux = u[o + i, 0]
-                uy = u[o + i, 1]
-                uz = u[o + i, 2]
-                slip = math.sqrt((ux - vx) ** 2 + (uy - vy) ** 2 + (uz - vz) ** 2)
-                cd = c_t * drag_factor(slip * d / nu)
-                a = m_dt + cd
-                a_sum += a
-                s1 += a * s
-                s2 += a * s * s
-                qx = m_dt * vx + cd * ux
-                qy = m_dt * vy + cd * uy
-                qz = m_dt * vz + cd * uz
-                fx += qx
-                fy += qy
-                fz += qz
-                gx += s * (py * qz - pz * qy)
-                gy += s * (pz * qx - px * qz)
-                gz += s * (px * qy - py * qx)
-                g = grad[o + i]
-                ox += 0.5 * (g[2, 1] - g[1, 2])
-                oy += 0.5 * (g[0, 2] - g[2, 0])
-                oz += 0.5 * (g[1, 0] - g[0, 1])
+            a_sum, s1, s2, fx, fy, fz, gx, gy, gz, ox, oy, oz = sphere_sums(
+                u, grad, o, n, d, nu, c_t, m_dt, (vel[f, 0], vel[f, 1], vel[f, 2]),
+                (px, py, pz), (wpx, wpy, wpz), re_buf, cd_buf,
+            )  # fmt: skip
             bw = n * (i_dt + c_r)
             gx += n * i_dt * wx + c_r * ox
             gy += n * i_dt * wy + c_r * oy

@@ -75,7 +75,7 @@ def _flip_vorticity(a: int, b: int) -> str:
 
 
 _OMEGA = {"x": (2, 1), "y": (0, 2), "z": (1, 0)}
-_KERNELS = {"rigid": "fibre_core/kernels.py", "flexible": "fibre_core/flexible.py"}
+_KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/flexible.py"}
 
 MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
