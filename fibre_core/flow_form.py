@@ -23,7 +23,8 @@ class FlowForm(NamedTuple):
     ``kind``: one of the ``FLOW_*`` codes; ``params (m,)``: ``FLOW_LINEAR``: ``G`` (9,
     row-major, ``G[i, j] = du_i/dx_j``, 1/s) then ``u0`` (3, m/s); ``FLOW_CONTRACTION``:
     ``q`` (m^2/s), ``q / (2 theta0)`` (m^2/s), the apex ``x_a`` (m) and the inlet height
-    (m). ``FLOW_FIELD``: the dual grid and velocity of
+    (m), with the walls' node columns ``x_nodes`` and channel heights ``h_nodes``.
+    ``FLOW_FIELD``: the dual grid and velocity of
     :class:`fibre_core.interpolate.StructuredFieldFlow` (``px``, ``py`` ``(nX, nE)`` m,
     ``uv (nX, nE, 2)`` m/s, the columns, rows, node columns and heights, reciprocals and
     tensor-cell flags); the other kinds carry stand-ins of the same types.

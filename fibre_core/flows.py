@@ -182,7 +182,11 @@ class ContractionFlow:
     def kernel_form(self) -> FlowForm:
         q = self.flow_rate / self.span
         params = [q, q / (2.0 * self.half_angle), self.apex, self.inlet_height]
-        return FlowForm(FLOW_CONTRACTION, np.array(params, dtype=float))
+        return FlowForm(
+            FLOW_CONTRACTION, np.array(params, dtype=float),
+            x_nodes=np.array([0.0, self.length]),
+            h_nodes=np.array([self.inlet_height, self.outlet_height]),
+        )  # fmt: skip
 
     def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
         half = 0.5 * self.height(points[:, 0])

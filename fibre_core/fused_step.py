@@ -28,10 +28,11 @@ import math
 
 from numba import njit
 
-from .fibres import ACTIVE, REACHED
+from .contact import wall_distance
+from .fibres import ACTIVE, REACHED, WALL_CONTACT
 from .flexible import flexible_step
 from .flow_form import FLOW_CONTRACTION, FLOW_FIELD, FLOW_LINEAR
-from .interpolate import _velocity_kernel
+from .interpolate import _velocity_kernel, inside_channel
 from .kernels import rigid_step
 from .turbulence_kernels import (
     add_rigid_fluctuation,
@@ -80,6 +81,40 @@ def _gather(status, rid, fid, r_centre, r_dir, nseg_r, f_pos, nseg_f, d, off_r, 
         else:
             off_f[b] = -1
     return total
+
+
+#: Wall tests of the former rejection (``reject`` of :func:`advance_block`): none; the
+#: channel height ``h(x)`` of the node columns; the distance to the walls' polylines.
+REJECT_NONE, REJECT_HEIGHT, REJECT_WALLS = 0, 1, 2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _outside(mode, xn, hn, rej_walls, points, o, n, radius):
+    """Whether a sphere ``o .. o + n`` of ``points`` is outside the fluid."""
+    m = 0
+    for i in range(n):
+        x, y = points[o + i, 0], points[o + i, 1]
+        if mode == REJECT_HEIGHT:
+            ok, m = inside_channel(xn, hn, x, y, radius, m)
+        else:
+            dist, _, _, m = wall_distance(rej_walls, x, y, m)
+            ok = dist >= radius
+        if not ok:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _reject(mode, xn, hn, rej_walls, radius, t, status, t_stop, touches, ids, off, nseg, points):
+    """The former rejection: an active fibre with a sphere outside the fluid stops where it
+    touched (``WALL_CONTACT``, one touch; its offset -1, its rows left in place)."""
+    for b in range(ids.shape[0]):
+        if off[b] >= 0 and _outside(mode, xn, hn, rej_walls, points, off[b], nseg[b], radius):
+            f = ids[b]
+            status[f] = WALL_CONTACT
+            t_stop[f] = t
+            touches[f] = 1
+            off[b] = -1
 
 
 @njit(cache=True, error_model="numpy")
@@ -146,7 +181,7 @@ def _directions(status, rid, fid, r_dir, nseg_r, f_pos, f_dir, nseg_f, d, dirs):
 
 @njit(cache=True, error_model="numpy")
 def advance_block(
-    stage, k_steps, t, dt, x_end, precomputed, contact_on,
+    stage, k_steps, t, dt, x_end, precomputed, contact_on, reject, rej_walls,
     status, t_stop, touches, wall_time, gap_min, in_contact, rid, fid,
     r_centre, r_dir, r_vel, r_omega, nseg_r, off_r,
     f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, props,
@@ -162,6 +197,9 @@ def advance_block(
     stage : int
         ``STAGE_STEP``: full steps; ``STAGE_FLOW``: sphere centres and flow only;
         ``STAGE_POINTS``: sphere centres only (``out[OUT_POINTS]`` of them).
+    reject : int
+        ``REJECT_*``: without a contact model, the former rejection at the walls of
+        ``rej_walls (2, m)`` or of the flow's node columns (``x_nodes``, ``h_nodes``).
     precomputed : bool
         The first step takes ``points``, ``u``, ``grad`` and the offsets as given (a flow
         evaluated in Python after ``STAGE_POINTS``; then ``k_steps`` must be 1).
@@ -208,6 +246,11 @@ def advance_block(
             out[OUT_POINTS] = n
             if stage == STAGE_POINTS:
                 return
+            if reject != REJECT_NONE:
+                for blk in range(2):
+                    ids, off, ns = (rid, off_r, nseg_r) if blk == 0 else (fid, off_f, nseg_f)
+                    _reject(reject, xn, hn, rej_walls, 0.5 * d, t, status, t_stop, touches,
+                            ids, off, ns, points)  # fmt: skip
             # 2. flow at the sphere centres
             _flow_values(kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint, points,
                          n, u, grad)  # fmt: skip

@@ -20,7 +20,7 @@ import numpy as np
 from .contact import NO_CONTACT, NO_WALLS, ContactModel
 from .fibres import ACTIVE, STALLED, WALL_CONTACT, FibreState
 from .flexible import joint_gaps, max_joint_angles
-from .flow_form import FLOW_PRECOMPUTED, flow_form
+from .flow_form import FLOW_LINEAR, FLOW_PRECOMPUTED, flow_form
 from .flows import check_flow_values
 from .fused_step import (
     MAX_DEFECT,  # noqa: F401 - re-exported
@@ -32,6 +32,9 @@ from .fused_step import (
     OUT_SEG_STEPS,
     OUT_STEPS,
     OUT_T,
+    REJECT_HEIGHT,
+    REJECT_NONE,
+    REJECT_WALLS,
     STAGE_FLOW,
     STAGE_POINTS,
     STAGE_STEP,
@@ -225,7 +228,8 @@ def simulate(
     # the flow as the compiled step takes it, or evaluated here (any other flow, and the
     # former rejection at the walls)
     form = flow_form(flow)
-    python_flow = form.kind == FLOW_PRECOMPUTED or (check_walls and contact is None)
+    python_flow = form.kind == FLOW_PRECOMPUTED
+    reject, rej_walls = _rejection(flow, form, check_walls and contact is None)
     total = max(int(state.nseg.sum()), 1)
     points, u, grad = np.zeros((total, 3)), np.zeros((total, 3)), np.zeros((total, 3, 3))
     hint = np.zeros((total, 2), dtype=np.int64)
@@ -257,7 +261,7 @@ def simulate(
 
     def block(stage, k, precomputed):
         advance_block(
-            stage, k, t, dt, x_stop, precomputed, contact is not None,
+            stage, k, t, dt, x_stop, precomputed, contact is not None, reject, rej_walls,
             state.status, state.t_stop, state.wall_touches, state.wall_time,
             state.wall_gap_min, in_contact, rid, fid,
             state.r_centre, state.r_dir, state.r_vel, state.r_omega, nseg_r, off_r,
@@ -374,6 +378,18 @@ def simulate(
         contact=contact,
         stalled_at_time_limit=stalled_at_limit,
     )
+
+
+def _rejection(flow, form, on: bool):
+    """``(REJECT_* mode, walls (2, m))`` of the compiled rejection test of ``flow``."""
+    if not on or form.kind in (FLOW_PRECOMPUTED,):
+        return REJECT_NONE, NO_WALLS
+    if form.kind == FLOW_LINEAR:
+        walls = getattr(flow, "walls", None)
+        if walls is None:
+            return REJECT_NONE, NO_WALLS  # unbounded: every sphere is inside
+        return REJECT_WALLS, walls.arrays()
+    return REJECT_HEIGHT, NO_WALLS
 
 
 def _reject_at_walls(flow, state, points, rid, fid, nseg_r, nseg_f, off_r, off_f, t):

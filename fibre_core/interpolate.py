@@ -213,15 +213,22 @@ def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec,
             grad[k, 2, c] = 0.0
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def inside_channel(xn, hn, x, y, radius, guess):
+    """Whether a sphere at (x, y) is inside the walls, ``|y| + radius <= h(x)/2`` (``h``
+    linear between the node columns ``xn``, constant beyond them), and the node interval
+    of x (the next ``guess``)."""
+    xc = min(max(x, xn[0]), xn[-1])
+    m = _near(xn, xc, guess)
+    h = hn[m] + (xc - xn[m]) / (xn[m + 1] - xn[m]) * (hn[m + 1] - hn[m])
+    return abs(y) + radius <= 0.5 * h, m
+
+
 @njit(cache=True, error_model="numpy")
 def _contains_kernel(points, xn, hn, radius, out, hint):
-    """Sphere inside the walls ``|y| + radius <= h(x)/2``; ``hint``: last mesh column."""
+    """:func:`inside_channel` of every point; ``hint``: last mesh column of each."""
     for k in range(points.shape[0]):
-        x = min(max(points[k, 0], xn[0]), xn[-1])
-        m = _near(xn, x, hint[k])
-        hint[k] = m
-        h = hn[m] + (x - xn[m]) / (xn[m + 1] - xn[m]) * (hn[m + 1] - hn[m])
-        out[k] = abs(points[k, 1]) + radius <= 0.5 * h
+        out[k], hint[k] = inside_channel(xn, hn, points[k, 0], points[k, 1], radius, hint[k])
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,9 @@ def _shear(rate, u_n=0.0):
     return LinearFlow(((0, rate, 0), (0, 0, 0), (0, 0, 0)), (rate * H / 2, -u_n, 0), walls=WALLS)
 
 
-def _field_flow():
-    """The ideal contraction's velocity sampled on the synthetic paper-like mesh."""
+def _field_flow(drift=None):
+    """The ideal contraction's velocity (or a uniform ``drift``) sampled on the synthetic
+    paper-like mesh."""
     sys.path.insert(0, str(ROOT / "tests"))
     from test_interpolate import synthetic_mesh
 
@@ -54,6 +55,8 @@ def _field_flow():
     cells, walls, inlet, outlet, xn, hn = synthetic_mesh(geom, target=3000)
 
     def u(p):
+        if drift is not None:
+            return np.tile(np.asarray(drift, float), (np.asarray(p).shape[0], 1))
         return ideal.evaluate(np.asarray(p))[0]
 
     grid, vals = build_dual_grid(
@@ -103,6 +106,18 @@ def scenarios():
 
         return run
 
+    def wall_rejection(stiffness):
+        def run():
+            y0 = -H / 2 + 0.27e-3
+            c, a = _release_line(8, y0, y0 + 0.2e-3, seed=1)
+            st = release(PROPS, c, a, 20 * D, stiffness)
+            res = simulate(st, _shear(1.5e4, u_n=0.3), 2e-6, 900 * 2e-6, check_walls=True)
+            return st, res
+
+        return run
+
+    out["rigid_wall_rejection"] = wall_rejection("rigid")
+    out["flexible_wall_rejection"] = wall_rejection(2.6e-14)
     out["rigid_wall_planar"] = wall("rigid", False)
     out["rigid_wall_3d"] = wall("rigid", True)
     out["flexible_wall_planar"] = wall(2.6e-14, False)
@@ -128,6 +143,22 @@ def scenarios():
     out["rigid_field_3d"] = field("rigid", True, True)
     out["flexible_field_contact"] = field(2.6e-14, False, True)
     out["rigid_field_rejection"] = field("rigid", False, False)
+
+    def field_rejection(stiffness):
+        def run():
+            # a uniform drift towards the bottom wall on the mesh: every fibre is caught
+            geom, flow = _field_flow(drift=(2.0, -0.5, 0.0))
+            x0 = 0.3 * geom.length
+            hh = 0.5 * float(flow.height(x0))
+            c, a = _release_line(10, -hh + 0.5e-3, -hh + 2e-3, x=x0, seed=2)
+            st = release(PROPS, c, a, 20 * D, stiffness)
+            res = simulate(st, flow, 4e-6, 1000 * 4e-6, check_walls=True)
+            return st, res
+
+        return run
+
+    out["rigid_field_rejection_drift"] = field_rejection("rigid")
+    out["flexible_field_rejection_drift"] = field_rejection(2.6e-14)
 
     def turbulent(stiffness, three_d):
         def run():
