@@ -1,9 +1,11 @@
 """The paper's 198-fibre 1 mm rigid population in a solved headbox field, on one core.
 
-Prints the wall time of the tracking and its split between interpolation (flow) and
-the fibre step (which includes the wall contact), and with ``--compare-contact`` the
-same population with the former rejection at the wall, in the same run (the ratio is
-the cost of the contact model). Needs a solved case: runs/headbox/flow (``make flow``).
+Prints the wall and CPU time of the tracking and, from a second (profiled) run, its split
+into sphere centres + interpolation of U and grad U, the compiled kernels (forces,
+constraints, wall contact, update), turbulent dispersion and Python; with
+``--compare-contact`` the same population with the former rejection at the wall, on the
+same compiled path in the same run (the CPU-time ratio is the cost of the contact model).
+Needs a solved case: runs/headbox/flow (``make flow``).
 
     python benchmarks/headbox_fibres.py [--runs runs] [--case cases/headbox.toml] [--json]
 """
@@ -54,8 +56,16 @@ def main() -> None:
     if args.turbulent:
         case = with_overrides(case, "fibres", realisations=1)
     kw = {"progress": False, "turbulent": args.turbulent}
-    run_population(case, flow, args.length, stiff, **kw)
-    rows, s, res = run_population(case, flow, args.length, stiff, **kw)
+    run_population(case, flow, args.length, stiff, **kw)  # compile / load the cache
+
+    def timed(**extra):
+        c0 = time.process_time()
+        out = run_population(case, flow, args.length, stiff, **kw, **extra)
+        return (*out, time.process_time() - c0)
+
+    rows, s, res, cpu = timed()
+    _, sp, _, _ = timed(profile=True)  # the same run, the interpolation timed apart
+    parts = ("flow_time_s", "step_time_s", "wall_check_time_s", "dispersion_time_s")
     out = {
         "cells": int(flow.grid.px.size),
         "fibres": s["n_fibres"],
@@ -64,10 +74,14 @@ def main() -> None:
         "dt_s": s["dt_s"],
         "flow_load_s": t_load,
         "wall_time_s": s["wall_time_s"],
-        "interpolation_s": s["flow_time_s"],
-        "fibre_step_s": s["step_time_s"],
-        "wall_check_s": s["wall_check_time_s"],
-        "dispersion_s": s["dispersion_time_s"],
+        "cpu_time_s": cpu,
+        # split, from the profiled run: sphere centres + interpolation of U, grad U;
+        # forces, constraints, contact and update (the compiled kernels); the rest
+        "interpolation_s": sp["flow_time_s"],
+        "kernel_s": sp["step_time_s"],
+        "dispersion_s": sp["dispersion_time_s"],
+        "python_s": sp["wall_time_s"] - sum(sp[k] for k in parts),
+        "profiled_wall_time_s": sp["wall_time_s"],
         "segment_steps_per_s": res.segment_steps / s["wall_time_s"],
         "n_tracked": s["n_tracked"],
         "n_wall_contact": s["n_wall_contact"],
@@ -78,22 +92,29 @@ def main() -> None:
         f"{out['fibres']} fibres x {out['segments']} segments ({args.stiffness}), "
         f"{out['steps']} steps of {out['dt_s']:g} s in {case_dir}"
     )
-    parts = ("interpolation_s", "fibre_step_s", "wall_check_s", "dispersion_s")
-    rest = out["wall_time_s"] - sum(out[k] for k in parts)
     print(
-        f"  wall time {out['wall_time_s']:.1f} s: interpolation {out['interpolation_s']:.1f} s, "
-        f"fibre step {out['fibre_step_s']:.1f} s, wall test {out['wall_check_s']:.1f} s, "
-        f"turbulent dispersion {out['dispersion_s']:.1f} s, rest {rest:.1f} s"
+        f"  wall time {out['wall_time_s']:.1f} s (CPU {cpu:.1f} s); profiled run "
+        f"{out['profiled_wall_time_s']:.1f} s: interpolation {out['interpolation_s']:.1f} s, "
+        f"kernels {out['kernel_s']:.1f} s, turbulent dispersion {out['dispersion_s']:.1f} s, "
+        f"Python {out['python_s']:.1f} s"
     )
     print(f"  {out['segment_steps_per_s']:.3e} segment-steps/s; field load {t_load:.1f} s")
     if args.compare_contact:
-        run_population(case, flow, args.length, stiff, wall_contact=False, **kw)
-        _, s0, _ = run_population(case, flow, args.length, stiff, wall_contact=False, **kw)
+        _, s0, res0, cpu0 = timed(wall_contact=False)
         out["wall_time_rejection_s"] = s0["wall_time_s"]
+        out["cpu_time_rejection_s"] = cpu0
+        out["steps_rejection"] = s0["steps"]
+        # tracking time (the stage's post-processing excluded), and per sphere update: the
+        # contact keeps the fibres the rejection stopped, sliding slowly along the walls
         out["contact_cost_ratio"] = s["wall_time_s"] / s0["wall_time_s"]
+        per = (s["wall_time_s"] / res.segment_steps) / (s0["wall_time_s"] / res0.segment_steps)
+        out["contact_cost_ratio_per_segment_step"] = per
+        out["segment_steps_ratio"] = res.segment_steps / res0.segment_steps
         print(
-            f"  former rejection: {s0['wall_time_s']:.1f} s ({s0['n_wall_contact']} stopped at "
-            f"a wall); with contact {s['wall_time_s']:.1f} s: ratio {out['contact_cost_ratio']:.2f}"
+            f"  former rejection: {s0['wall_time_s']:.1f} s, {s0['steps']} steps "
+            f"({s0['n_wall_contact']} stopped at a wall); with contact {s['wall_time_s']:.1f} s: "
+            f"ratio {out['contact_cost_ratio']:.2f}, {out['segment_steps_ratio']:.2f}x the "
+            f"sphere updates, {per:.2f}x the cost per sphere update"
         )
     if args.json:
         print(json.dumps(out))

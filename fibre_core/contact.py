@@ -290,8 +290,8 @@ def wall_distance(walls, x, y, guess):
     """Distance ``D`` (m, > 0 inside) of (x, y) to the nearest wall, the inward unit
     normal ``(nx, ny)`` there and the segment index (the next ``guess``).
 
-    The distance to the polylines (the segment under the point and its two neighbours,
-    top and bottom wall); beyond the ends the walls continue flat (``y_w`` constant).
+    The distance to the polyline of the wall on the point's side (the segment under the
+    point and its two neighbours); beyond the ends the walls continue flat (``y_w`` constant).
     Inside means ``|y| < y_w(x)``. ``walls (2, m)``.
     """
     wx = walls[0]
@@ -300,10 +300,13 @@ def wall_distance(walls, x, y, guess):
     last = wx.shape[0] - 2
     xc = min(max(x, wx[0]), wx[last + 1])
     yw = wy[m] + (xc - wx[m]) * (wy[m + 1] - wy[m]) / (wx[m + 1] - wx[m])
-    top, tnx, tny = _polyline_distance(wx, wy, m, last, x, y, y <= yw)
-    bot, bnx, bny = _polyline_distance(wx, wy, m, last, x, -y, -y <= yw)
-    if top <= bot:
+    # the channel is symmetric: for y >= 0 every point of the top wall is at least as
+    # near as its mirror image on the bottom wall, so only the wall on the point's side
+    # is measured (the same value as the smaller of the two)
+    if y >= 0.0:
+        top, tnx, tny = _polyline_distance(wx, wy, m, last, x, y, y <= yw)
         return top, tnx, tny, m
+    bot, bnx, bny = _polyline_distance(wx, wy, m, last, x, -y, -y <= yw)
     return bot, bnx, -bny, m
 
 

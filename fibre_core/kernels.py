@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit
 
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
-from .rigid_forces import sphere_sums
+from .rigid_forces import add_contact_rows, sphere_sums
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -139,46 +139,6 @@ def gather_points(pos, nseg, active, offset):
     return pts
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _add_rigid_contact(mat, rhs, s, px, py, pz, nx, ny, cn, ct, fk):
-    """Sphere at ``s`` along ``p`` with an extra coefficient ``ct I + (cn - ct) n n^T``
-    (kg/s) and an extra force ``fk n`` (N): add its rows to the rigid 6x6 system.
-
-    With ``A`` that tensor and ``[p]x`` the cross-product matrix: ``[[A, -s A [p]x],
-    [s [p]x A, -s^2 [p]x A [p]x]]``; right-hand side ``[fk n, s p x fk n]``.
-    """
-    nv = (nx, ny, 0.0)
-    cx = ((0.0, -pz, py), (pz, 0.0, -px), (-py, px, 0.0))
-    a = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            a[r, c] = (cn - ct) * nv[r] * nv[c] + (ct if r == c else 0.0)
-    ap = np.empty((3, 3))  # A [p]x
-    pa = np.empty((3, 3))  # [p]x A
-    for r in range(3):
-        for c in range(3):
-            acc1 = 0.0
-            acc2 = 0.0
-            for q in range(3):
-                acc1 += a[r, q] * cx[q][c]
-                acc2 += cx[r][q] * a[q, c]
-            ap[r, c] = acc1
-            pa[r, c] = acc2
-    for r in range(3):
-        for c in range(3):
-            acc = 0.0
-            for q in range(3):
-                acc += cx[r][q] * ap[q, c]
-            mat[r, c] += a[r, c]
-            mat[r, 3 + c] -= s * ap[r, c]
-            mat[3 + r, c] += s * pa[r, c]
-            mat[3 + r, 3 + c] -= s * s * acc
-        rhs[r, 0] += fk * nv[r]
-    rhs[3, 0] += s * (py * 0.0 - pz * fk * ny)
-    rhs[4, 0] += s * (pz * fk * nx - px * 0.0)
-    rhs[5, 0] += s * (px * fk * ny - py * fk * nx)
-
-
 #: Sub-steps of a rigid fibre whose step took a sphere inside the contact distance d/2.
 RIGID_SUBSTEPS = 4
 
@@ -223,6 +183,7 @@ def rigid_step(
         nmax = max(nmax, nseg[f])
     dist = np.empty(nmax)
     re_buf = np.empty(nmax)
+    tmp = np.empty((3, 3, 3))
     cd_buf = np.empty(nmax)
     nrm = np.empty((nmax, 2))
     act = np.zeros(nmax, dtype=np.bool_)
@@ -332,13 +293,8 @@ def rigid_step(
                         rhs[r, 0] = rhs0[r, 0]
                         for c in range(6):
                             mat[r, c] = mat0[r, c]
-                    for i in range(n):
-                        if act[i]:
-                            s = (i - 0.5 * (n - 1)) * d
-                            _add_rigid_contact(
-                                mat, rhs, s, px, py, pz, nrm[i, 0], nrm[i, 1], cn, ctan[i],
-                                k_c * (reach - dist[i]),
-                            )  # fmt: skip
+                    add_contact_rows(mat, rhs, n, d, px, py, pz, act, nrm, dist, ctan, cn, k_c,
+                                     reach, tmp)  # fmt: skip
                     _solve_inplace(mat, rhs, 6, 1)
                 for i in range(n):
                     if act[i]:

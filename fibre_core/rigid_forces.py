@@ -88,3 +88,69 @@ def sphere_sums(u, grad, o, n, d, nu, c_t, m_dt, v0, p, wp, re, cd):
         cd[i] = c_t if stokes else c_t * drag_factor(re[i])
     return _sums(u, grad, o, n, d, m_dt, v0[0], v0[1], v0[2], p[0], p[1], p[2], wp[0], wp[1],
                  wp[2], cd)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def add_contact_rows(mat, rhs, n, d, px, py, pz, act, nrm, dist, ctan, cn, k_c, reach, tmp):
+    """Add the wall contact of the active spheres to the rigid 6x6 system ``mat``, ``rhs``.
+
+    Sphere ``i`` at ``s_i`` along ``p``, pressed on a wall of inward normal ``n_i`` (in the
+    x-y plane), has the extra coefficient tensor ``A_i = ct_i I + (cn - ct_i) n_i n_i^T``
+    (kg/s: friction ``ctan``, implicit spring + dashpot ``cn``) and the extra force
+    ``fk_i n_i``, ``fk_i = k_c (reach - dist_i)`` (N). With ``[p]x`` the cross-product
+    matrix, the rows are ``[[M0, -M1 [p]x], [[p]x M1, -[p]x M2 [p]x]]`` and the right-hand
+    side ``[F0, p x F1]``, where ``Mk = sum s_i^k A_i``, ``F0 = sum fk_i n_i``, ``F1 =
+    sum s_i fk_i n_i``: the per-sphere tensors are summed first (``tmp (3, 3, 3)`` holds
+    ``M0, M1, M2``; no allocation inside the contact iterations).
+    """
+    for k in range(3):
+        for r in range(3):
+            for c in range(3):
+                tmp[k, r, c] = 0.0
+    f0x = f0y = f1x = f1y = 0.0
+    for i in range(n):
+        if not act[i]:
+            continue
+        s = (i - 0.5 * (n - 1)) * d
+        nx, ny = nrm[i, 0], nrm[i, 1]
+        ct = ctan[i]
+        dcn = cn - ct
+        e00 = ct + dcn * nx * nx
+        e01 = dcn * nx * ny
+        e11 = ct + dcn * ny * ny
+        w = 1.0
+        for k in range(3):
+            tmp[k, 0, 0] += w * e00
+            tmp[k, 0, 1] += w * e01
+            tmp[k, 1, 1] += w * e11
+            tmp[k, 2, 2] += w * ct
+            w *= s
+        fk = k_c * (reach - dist[i])
+        f0x += fk * nx
+        f0y += fk * ny
+        f1x += s * fk * nx
+        f1y += s * fk * ny
+    for k in range(3):
+        tmp[k, 1, 0] = tmp[k, 0, 1]
+    cx = ((0.0, -pz, py), (pz, 0.0, -px), (-py, px, 0.0))
+    for r in range(3):
+        for c in range(3):
+            m1p = 0.0  # (M1 [p]x)[r, c]
+            pm1 = 0.0  # ([p]x M1)[r, c]
+            pm2p = 0.0  # ([p]x M2 [p]x)[r, c]
+            for q in range(3):
+                m1p += tmp[1, r, q] * cx[q][c]
+                pm1 += cx[r][q] * tmp[1, q, c]
+                acc = 0.0
+                for t in range(3):
+                    acc += tmp[2, q, t] * cx[t][c]
+                pm2p += cx[r][q] * acc
+            mat[r, c] += tmp[0, r, c]
+            mat[r, 3 + c] -= m1p
+            mat[3 + r, c] += pm1
+            mat[3 + r, 3 + c] -= pm2p
+    rhs[0, 0] += f0x
+    rhs[1, 0] += f0y
+    rhs[3, 0] += -pz * f1y
+    rhs[4, 0] += pz * f1x
+    rhs[5, 0] += px * f1y - py * f1x

@@ -146,8 +146,11 @@ def run_population(
     turbulent: bool = False,
     wall_contact: bool | None = None,
     three_d: bool = False,
+    profile: bool = False,
 ):
     """Release and track one population; returns (table rows, summary, result).
+
+    ``profile``: time the flow interpolation apart (benchmarks; see ``simulate``).
 
     ``three_d``: an ``isotropic_3d`` release (also when ``fibres.release_orientation``
     says so) instead of the planar grid of angles. ``wall_contact=False``: the former
@@ -206,6 +209,7 @@ def run_population(
         expected_steps=int(1.2 * transit / f.dt),
         position=slot,
         dispersion=dispersion,
+        profile=profile,
     )
     st = res.state
     lost = np.flatnonzero(st.status == ACTIVE)
