@@ -21,7 +21,13 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain_sweeps import _contact_tensors, _sweep_full, _sweep_planar, _sweep_tensor
+from .chain_sweeps import (
+    _contact_tensors,
+    _sweep_full,
+    _sweep_planar,
+    _sweep_tensor,
+    sweep_workspace,
+)
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
 from .drag import drag_factor
 from .kernels import rotate
@@ -68,8 +74,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
     near).
     """
-    (av, bv, bw, bend, tang, qmat, gvec, mats, y, q3, g3, d3, s3, vnew, dist, nrm, act,
-     ctan, ainv, vfree) = ws  # fmt: skip
+    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree = ws
     h = 0.5 * d
     c_t = 3.0 * math.pi * mu * d
     c_r = math.pi * mu * d**3
@@ -114,11 +119,9 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             tang[j + 1, c] /= tn
     # ---- constraints: joint forces and angular velocities (block Thomas)
     if planar_ok and _planar(f, o, n, z, vel, omega, u, grad):
-        _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h,
-                      q3, g3, d3, s3, y)  # fmt: skip
+        _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     else:
-        _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h,
-                    qmat, gvec, y, mats)  # fmt: skip
+        _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     for i in range(n):
         for c in range(3):
             xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
@@ -159,7 +162,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                 break
             _contact_tensors(n, av, bv, act, dist, nrm, ctan, cn, k_c, reach, ainv, vfree)
             _sweep_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
-                          sx, h, qmat, gvec, y)  # fmt: skip
+                          sx, h, sws, y)  # fmt: skip
             for i in range(n):
                 xm0 = xm1 = xm2 = 0.0
                 if i > 0:
@@ -276,20 +279,19 @@ def flexible_step(
     ws = (
         np.empty(nmax), np.empty((nmax, 3)), np.empty((nmax, 3)),
         np.zeros((nmax + 1, 3)),  # bend[j + 1]: joint j; bend[0], bend[n] = 0
-        np.zeros((nmax + 1, 3)), np.empty((nmax, 6, 6)), np.empty((nmax, 6)),
-        (np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 7))),
-        np.empty((nmax, 6)), np.empty((nmax, 3, 3)), np.empty((nmax, 3)), np.empty((3, 3)),
-        np.empty((3, 4)), np.empty((nmax, 3)), np.empty(nmax), np.empty((nmax, 2)),
+        np.zeros((nmax + 1, 3)), sweep_workspace(nmax),
+        np.empty((nmax, 6)), np.empty((nmax, 3)), np.empty(nmax), np.empty((nmax, 2)),
         np.zeros(nmax, dtype=np.bool_), np.zeros(nmax), np.empty((nmax, 3, 3)),
         np.empty((nmax, 3)),
     )  # fmt: skip
     keep = np.empty((4, nmax, 3))
+    with_walls = walls.shape[1] >= 2
     for f in range(pos.shape[0]):
         o = offset[f]
         if o < 0:
             continue
         n = nseg[f]
-        for i in range(n):
+        for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
             for c in range(3):
                 keep[0, i, c] = pos[f, i, c]
                 keep[1, i, c] = z[f, i, c]
