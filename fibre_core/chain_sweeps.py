@@ -14,7 +14,7 @@ from numba import njit
 from .kernels import _solve_inplace
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _fill_cross(mat, r0, c0, z, sign):
     """``mat[r0:r0+3, c0:c0+3] = sign * [z]x`` (the cross-product matrix)."""
     mat[r0, c0] = 0.0
@@ -28,7 +28,7 @@ def _fill_cross(mat, r0, c0, z, sign):
     mat[r0 + 2, c0 + 2] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _fill_proj(mat, r0, c0, t, scale):
     """``mat[r0:r0+3, c0:c0+3] += scale * (I - t t^T)``."""
     for r in range(3):
