@@ -115,7 +115,7 @@ def _sweep_full(n, z, tang, bend, av, bv, bw, kb_full, kdt, a_w, w_ref, sx, h, w
     ``qs[i] = [Q_i | g_i]`` (``ws`` from :func:`sweep_workspace`). The lower block's
     constraint rows are the scalar ``sx / (h a_i)`` (zero in the last cell, where the
     update is skipped). :func:`_sweep_tensor` with ``ainv = I / a``, written for the
-    scalar coefficients (same results bit for bit, tested)."""
+    scalar coefficients (equal to round-off, ``tests/test_fibre_core.py``)."""
     qs, dmat, lo = ws
     lox = 0.0
     for i in range(n):

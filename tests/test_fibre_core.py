@@ -374,3 +374,30 @@ def test_planar_sweep_equals_the_full_sweep():
     c.f_dir /= np.linalg.norm(c.f_dir, axis=2, keepdims=True)
     _flexible_run(True, flow, c, 2e-5, 50)
     assert np.isfinite(c.f_pos).all() and np.abs(c.f_dir[0, :, 2]).max() > 0
+
+
+def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
+    # the wall-contact sweep with ainv = I / a solves the system of the free chain (to
+    # round-off: sx / h * (1 / a) against sx / h / a)
+    from fibre_core.chain_sweeps import _sweep_full, _sweep_tensor, sweep_workspace
+
+    rng = np.random.default_rng(5)
+    n = 12
+    z = rng.normal(size=(n, 3))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    tang = np.zeros((n + 1, 3))
+    tang[1:n] = z[:-1] + z[1:]
+    tang[1:n] /= np.linalg.norm(tang[1:n], axis=1, keepdims=True)
+    bend = np.zeros((n + 1, 3))
+    bend[1:n] = 0.01 * rng.normal(size=(n - 1, 3))
+    av = 1e-6 * (1.0 + rng.random(n))
+    bv, bw = 1e-9 * rng.normal(size=(n, 3)), 1e-19 * rng.normal(size=(n, 3))
+    ainv = np.zeros((n, 3, 3))
+    ainv[:, range(3), range(3)] = 1.0 / av[:, None]
+    vfree = bv / av[:, None]
+    args = (1e-9, 1e-14, 1e-16, 1e-16, 1e-16 / 12.5e-6, 12.5e-6)
+    y_full, y_tensor = np.zeros((n, 6)), np.zeros((n, 6))
+    _sweep_full(n, z, tang, bend, av, bv, bw, *args, sweep_workspace(n), y_full)
+    _sweep_tensor(n, z, tang, bend, ainv, vfree, bw, *args, sweep_workspace(n), y_tensor)
+    assert np.isfinite(y_full).all() and np.abs(y_full[:, :3]).max() > 0
+    np.testing.assert_allclose(y_tensor, y_full, rtol=1e-13, atol=0)
