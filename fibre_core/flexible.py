@@ -33,19 +33,24 @@ from .drag import drag_factor
 from .kernels import rotate
 
 
-@njit(cache=True, error_model="numpy")
-def _bend_vector(z0, z1, out):
-    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad)."""
-    cx = z0[1] * z1[2] - z0[2] * z1[1]
-    cy = z0[2] * z1[0] - z0[0] * z1[2]
-    cz = z0[0] * z1[1] - z0[1] * z1[0]
+@njit(cache=True, inline="always", error_model="numpy")
+def _bend(z0x, z0y, z0z, z1x, z1y, z1z):
+    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad), and ``theta``."""
+    cx = z0y * z1z - z0z * z1y
+    cy = z0z * z1x - z0x * z1z
+    cz = z0x * z1y - z0y * z1x
     sn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    cs = z0[0] * z1[0] + z0[1] * z1[1] + z0[2] * z1[2]
+    cs = z0x * z1x + z0y * z1y + z0z * z1z
     theta = math.atan2(sn, cs)
     scale = theta / sn if sn > 1e-300 else 1.0
-    out[0] = cx * scale
-    out[1] = cy * scale
-    out[2] = cz * scale
+    return cx * scale, cy * scale, cz * scale, theta
+
+
+@njit(cache=True, error_model="numpy")
+def _bend_vector(z0, z1, out):
+    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad) into ``out``;
+    returns ``theta``."""
+    out[0], out[1], out[2], theta = _bend(z0[0], z0[1], z0[2], z1[0], z1[1], z1[2])
     return theta
 
 
@@ -94,10 +99,10 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             sl += (u[o + i, c] - vel[f, i, c]) ** 2
         cd = c_t * drag_factor(math.sqrt(sl) * d / nu)
         av[i] = m_dt + cd
-        g = grad[o + i]
-        om0 = 0.5 * (g[2, 1] - g[1, 2])
-        om1 = 0.5 * (g[0, 2] - g[2, 0])
-        om2 = 0.5 * (g[1, 0] - g[0, 1])
+        k = o + i
+        om0 = 0.5 * (grad[k, 2, 1] - grad[k, 1, 2])
+        om1 = 0.5 * (grad[k, 0, 2] - grad[k, 2, 0])
+        om2 = 0.5 * (grad[k, 1, 0] - grad[k, 0, 1])
         for c in range(3):
             bv[i, c] = m_dt * vel[f, i, c] + cd * u[o + i, c]
         bw[i, 0] = inertia / dt * omega[f, i, 0] + c_r * om0
@@ -109,7 +114,9 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
         tang[0, c] = 0.0
         tang[n, c] = 0.0
     for j in range(n - 1):
-        _bend_vector(z[f, j], z[f, j + 1], bend[j + 1])
+        bend[j + 1, 0], bend[j + 1, 1], bend[j + 1, 2], _ = _bend(
+            z[f, j, 0], z[f, j, 1], z[f, j, 2], z[f, j + 1, 0], z[f, j + 1, 1], z[f, j + 1, 2]
+        )
         tn = 0.0
         for c in range(3):
             tang[j + 1, c] = z[f, j, c] + z[f, j + 1, c]
