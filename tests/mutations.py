@@ -130,7 +130,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "bending-sign-3d-sweep",
-        "flexible kernel: the bending torque flipped in the full (out-of-plane) sweep only",
+        "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, wall)",
         (
             Edit(
                 "fibre_core/chain_sweeps.py",
