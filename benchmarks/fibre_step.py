@@ -16,10 +16,19 @@ division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
 * flexible, planar (``flexible._chain_step`` + ``chain_sweeps._sweep_planar``): forces 40,
   joint bend and tangent 32, 3x3-block sweep 150 (fill 15, Schur update 40, pivoted 3x3
   solve with 4 right-hand sides 75, back-substitution 18), velocities 15, update and
-  closure 95: ~330;
+  closure 95: ~330 (unchanged by the rewrite of issue 14);
 * flexible, 3D (``chain_sweeps._sweep_full``): the sweep is 6x6 blocks (fill 60, Schur
-  update 300, pivoted 6x6 solve with 7 right-hand sides 590, back-substitution 72):
-  ~1150.
+  update 250, pivoted 6x6 solve with 7 right-hand sides 590, back-substitution 72):
+  ~1100. Before issue 14: ~1150 (the Schur update was 300: the rotation rows of the
+  lower block ``[-k P | [z]x]`` now skip the zero diagonal of ``[z]x``, 5 products a
+  column instead of 6).
+
+The rewrite of issue 14 keeps the pivoted LU and its order of operations: the reference
+runs of ``tests/test_kernel_golden.py`` compare round-off residues (the closed joints'
+gaps, ~1e-19 m) and contact histories, and a change of the last bit (FMA contraction
+alone) fails them. A block LDL^T of the symmetric quasi-definite system with 3x3 pivots
+and no pivoting would take ~580 flops for the 3D sweep and ~90 for the planar one
+(measured 2x faster on 3D chains), with ~1e-13 relative differences in omega per step.
 
 The peak is measured with a single-threaded 1024^2 matrix multiply (numpy's BLAS, FMA).
 
@@ -42,7 +51,7 @@ from fibre_core import FibreProperties, release, simple_shear, simulate  # noqa:
 from fibre_core.orientation3d import half_sphere_design  # noqa: E402
 
 #: Flops per segment-step (see the module docstring).
-FLOPS = {"rigid": 80, "flexible": 330, "flexible-3d": 1150}
+FLOPS = {"rigid": 80, "flexible": 330, "flexible-3d": 1100}
 
 
 def peak_flops(n: int = 1024, repeat: int = 5) -> float:
