@@ -21,25 +21,36 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain_sweeps import _contact_tensors, _sweep_full, _sweep_planar, _sweep_tensor
+from .chain_sweeps import (
+    _contact_tensors,
+    _sweep_full,
+    _sweep_planar,
+    _sweep_tensor,
+    sweep_workspace,
+)
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
 from .drag import drag_factor
 from .kernels import rotate
 
 
-@njit(cache=True, error_model="numpy")
-def _bend_vector(z0, z1, out):
-    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad)."""
-    cx = z0[1] * z1[2] - z0[2] * z1[1]
-    cy = z0[2] * z1[0] - z0[0] * z1[2]
-    cz = z0[0] * z1[1] - z0[1] * z1[0]
+@njit(cache=True, inline="always", error_model="numpy")
+def _bend(z0x, z0y, z0z, z1x, z1y, z1z):
+    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad), and ``theta``."""
+    cx = z0y * z1z - z0z * z1y
+    cy = z0z * z1x - z0x * z1z
+    cz = z0x * z1y - z0y * z1x
     sn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    cs = z0[0] * z1[0] + z0[1] * z1[1] + z0[2] * z1[2]
+    cs = z0x * z1x + z0y * z1y + z0z * z1z
     theta = math.atan2(sn, cs)
     scale = theta / sn if sn > 1e-300 else 1.0
-    out[0] = cx * scale
-    out[1] = cy * scale
-    out[2] = cz * scale
+    return cx * scale, cy * scale, cz * scale, theta
+
+
+@njit(cache=True, error_model="numpy")
+def _bend_vector(z0, z1, out):
+    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad) into ``out``;
+    returns ``theta``."""
+    out[0], out[1], out[2], theta = _bend(z0[0], z0[1], z0[2], z1[0], z1[1], z1[2])
     return theta
 
 
@@ -68,8 +79,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
     near).
     """
-    (av, bv, bw, bend, tang, qmat, gvec, mats, y, q3, g3, d3, s3, vnew, dist, nrm, act,
-     ctan, ainv, vfree) = ws  # fmt: skip
+    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree = ws
     h = 0.5 * d
     c_t = 3.0 * math.pi * mu * d
     c_r = math.pi * mu * d**3
@@ -89,10 +99,10 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             sl += (u[o + i, c] - vel[f, i, c]) ** 2
         cd = c_t * drag_factor(math.sqrt(sl) * d / nu)
         av[i] = m_dt + cd
-        g = grad[o + i]
-        om0 = 0.5 * (g[2, 1] - g[1, 2])
-        om1 = 0.5 * (g[0, 2] - g[2, 0])
-        om2 = 0.5 * (g[1, 0] - g[0, 1])
+        k = o + i
+        om0 = 0.5 * (grad[k, 2, 1] - grad[k, 1, 2])
+        om1 = 0.5 * (grad[k, 0, 2] - grad[k, 2, 0])
+        om2 = 0.5 * (grad[k, 1, 0] - grad[k, 0, 1])
         for c in range(3):
             bv[i, c] = m_dt * vel[f, i, c] + cd * u[o + i, c]
         bw[i, 0] = inertia / dt * omega[f, i, 0] + c_r * om0
@@ -104,7 +114,9 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
         tang[0, c] = 0.0
         tang[n, c] = 0.0
     for j in range(n - 1):
-        _bend_vector(z[f, j], z[f, j + 1], bend[j + 1])
+        bend[j + 1, 0], bend[j + 1, 1], bend[j + 1, 2], _ = _bend(
+            z[f, j, 0], z[f, j, 1], z[f, j, 2], z[f, j + 1, 0], z[f, j + 1, 1], z[f, j + 1, 2]
+        )
         tn = 0.0
         for c in range(3):
             tang[j + 1, c] = z[f, j, c] + z[f, j + 1, c]
@@ -114,11 +126,9 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             tang[j + 1, c] /= tn
     # ---- constraints: joint forces and angular velocities (block Thomas)
     if planar_ok and _planar(f, o, n, z, vel, omega, u, grad):
-        _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h,
-                      q3, g3, d3, s3, y)  # fmt: skip
+        _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     else:
-        _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h,
-                    qmat, gvec, y, mats)  # fmt: skip
+        _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     for i in range(n):
         for c in range(3):
             xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
@@ -159,7 +169,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                 break
             _contact_tensors(n, av, bv, act, dist, nrm, ctan, cn, k_c, reach, ainv, vfree)
             _sweep_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
-                          sx, h, qmat, gvec, y)  # fmt: skip
+                          sx, h, sws, y)  # fmt: skip
             for i in range(n):
                 xm0 = xm1 = xm2 = 0.0
                 if i > 0:
@@ -276,20 +286,19 @@ def flexible_step(
     ws = (
         np.empty(nmax), np.empty((nmax, 3)), np.empty((nmax, 3)),
         np.zeros((nmax + 1, 3)),  # bend[j + 1]: joint j; bend[0], bend[n] = 0
-        np.zeros((nmax + 1, 3)), np.empty((nmax, 6, 6)), np.empty((nmax, 6)),
-        (np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 7))),
-        np.empty((nmax, 6)), np.empty((nmax, 3, 3)), np.empty((nmax, 3)), np.empty((3, 3)),
-        np.empty((3, 4)), np.empty((nmax, 3)), np.empty(nmax), np.empty((nmax, 2)),
+        np.zeros((nmax + 1, 3)), sweep_workspace(nmax),
+        np.empty((nmax, 6)), np.empty((nmax, 3)), np.empty(nmax), np.empty((nmax, 2)),
         np.zeros(nmax, dtype=np.bool_), np.zeros(nmax), np.empty((nmax, 3, 3)),
         np.empty((nmax, 3)),
     )  # fmt: skip
     keep = np.empty((4, nmax, 3))
+    with_walls = walls.shape[1] >= 2
     for f in range(pos.shape[0]):
         o = offset[f]
         if o < 0:
             continue
         n = nseg[f]
-        for i in range(n):
+        for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
             for c in range(3):
                 keep[0, i, c] = pos[f, i, c]
                 keep[1, i, c] = z[f, i, c]
