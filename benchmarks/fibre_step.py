@@ -4,8 +4,11 @@ of the CPU's floating-point peak.
 198 rigid fibres x 40 segments (1 mm at d = 25 um) in simple shear, the scaling of the
 cost with n_segments (10, 40, 160) and n_fibres (50, 198, 800), and the flexible kernel
 (E I = 2.6e-14 N m^2) with planar and out-of-plane (3D) chains. Times are CPU times
-(``time.process_time``: the machine is shared, wall time is not); the kernel-only rate
-uses ``Result.step_time_s``. Run with OMP_NUM_THREADS=1.
+(``time.process_time``: the machine is shared, wall time is not): one compiled call per
+block of steps (``fibre_core.fused_step``), flow evaluation included. A second, profiled run
+(``simulate(..., profile=True)``) times the flow apart: the kernel-only rate is the CPU
+time times the kernels' share of that run, and ``flow %`` the flow's share. Run with
+OMP_NUM_THREADS=1.
 
 Flops per segment-step, counted by hand in the kernels (a multiply-add counts 2, a
 division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
@@ -79,6 +82,10 @@ def rate(n_fibres: int, n_seg: int, steps: int, stiffness="rigid", three_d=False
     t0 = time.process_time()
     res = simulate(state, flow, dt=dt, t_end=steps * dt)
     cpu = time.process_time() - t0
+    # the same run profiled: the flow (sphere centres + evaluation) timed apart
+    state = release(props, centres, angles, n_seg * props.diameter, stiffness)
+    rp = simulate(state, flow, dt=dt, t_end=steps * dt, profile=True)
+    kernel_share = rp.step_time_s / rp.wall_time_s
     seg_steps = n_fibres * n_seg * res.steps
     mode = "rigid" if stiffness == "rigid" else "flexible"
     return {
@@ -88,9 +95,10 @@ def rate(n_fibres: int, n_seg: int, steps: int, stiffness="rigid", three_d=False
         "steps": res.steps,
         "cpu_s": cpu,
         "segment_steps_per_s": seg_steps / cpu,
-        "kernel_segment_steps_per_s": seg_steps / res.step_time_s,
+        # CPU time of the kernels alone: the whole run's, times their share of the profiled run
+        "kernel_segment_steps_per_s": seg_steps / (cpu * kernel_share),
         "us_per_step": 1e6 * cpu / res.steps,
-        "flow_share": res.flow_time_s / res.wall_time_s,
+        "flow_share": rp.flow_time_s / rp.wall_time_s,
     }
 
 
