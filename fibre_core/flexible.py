@@ -4,14 +4,16 @@
 ``flexible_step``
     The articulated chain: joint forces ``X_j`` and angular velocities ``omega_i``
     from one block-tridiagonal system per fibre (6x6 blocks, Eq. 11 with drag,
-    inertia and the bending stiffness implicit), solved by block Thomas; a chain in a
+    inertia and the bending stiffness implicit), solved by block LDL^T (stiff chains:
+    block Thomas); a chain in a
     plane in a 2D flow solves the exactly decoupled in-plane 3x3-block half. Positions
     are then rebuilt from the directions about the centroid so the joints stay
     closed; the pre-correction joint defect is returned. A chain within reach of a
     wall whose segments turn by more than ``MAX_CONTACT_ROTATION`` in one step is
     sub-stepped (that chain only; issues 11 and 15).
 
-The block sweeps are in :mod:`fibre_core.chain_sweeps`.
+The block sweeps are in :mod:`fibre_core.chain_ldl` (block LDL^T) and
+:mod:`fibre_core.chain_sweeps` (block Thomas with pivoted LU: stiff chains).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_planar, ldl_tensor, ldl_workspace
 from .chain_sweeps import (
     _contact_tensors,
     _sweep_full,
@@ -79,7 +82,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
     near).
     """
-    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree = ws
+    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree, fac = ws
     h = 0.5 * d
     c_t = 3.0 * math.pi * mu * d
     c_r = math.pi * mu * d**3
@@ -124,9 +127,16 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
         tn = math.sqrt(tn)
         for c in range(3):
             tang[j + 1, c] /= tn
-    # ---- constraints: joint forces and angular velocities (block Thomas)
+    # ---- constraints: joint forces and angular velocities (block LDL^T, or block
+    # Thomas with pivoted LU for stiff chains: chain_ldl.LDL_MAX_STIFFNESS)
+    ldl = kdt <= LDL_MAX_STIFFNESS * a_w
     if planar_ok and _planar(f, o, n, z, vel, omega, u, grad):
-        _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
+        if ldl:
+            ldl_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, fac, y)
+        else:
+            _sweep_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
+    elif ldl:
+        ldl_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, fac, y)
     else:
         _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     for i in range(n):
@@ -168,8 +178,12 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             if not changed:
                 break
             _contact_tensors(n, av, bv, act, dist, nrm, ctan, cn, k_c, reach, ainv, vfree)
-            _sweep_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
-                          sx, h, sws, y)  # fmt: skip
+            if ldl:
+                ldl_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
+                           sx, h, fac, y)  # fmt: skip
+            else:
+                _sweep_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
+                              sx, h, sws, y)  # fmt: skip
             for i in range(n):
                 xm0 = xm1 = xm2 = 0.0
                 if i > 0:
@@ -289,7 +303,7 @@ def flexible_step(
         np.zeros((nmax + 1, 3)), sweep_workspace(nmax),
         np.empty((nmax, 6)), np.empty((nmax, 3)), np.empty(nmax), np.empty((nmax, 2)),
         np.zeros(nmax, dtype=np.bool_), np.zeros(nmax), np.empty((nmax, 3, 3)),
-        np.empty((nmax, 3)),
+        np.empty((nmax, 3)), ldl_workspace(nmax),
     )  # fmt: skip
     keep = np.empty((4, nmax, 3))
     with_walls = walls.shape[1] >= 2

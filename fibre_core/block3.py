@@ -1,0 +1,140 @@
+"""Fixed-size 3x3 algebra in scalar locals for the chain sweeps (numba, inlined).
+
+A general 3x3 matrix is a 9-tuple in row-major order ``(m00, m01, m02, m10, ..., m22)``,
+a symmetric one the 6-tuple of its upper triangle ``(s00, s01, s02, s11, s12, s22)``,
+a vector a 3-tuple. The functions are inlined by numba into the sweeps, where LLVM
+keeps everything in registers (no scratch arrays). Flops: a multiply-add counts 2.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+_OPTS = dict(cache=True, inline="always", error_model="numpy")
+
+
+@njit(**_OPTS)
+def inv_sym(s):
+    """Inverse of a symmetric 3x3 (6-tuple) by its cofactors (30 flops, 1 division).
+
+    Used on the pivots of the chain's quasi-definite system, which are definite (never
+    singular), so no pivoting is needed."""
+    s00, s01, s02, s11, s12, s22 = s
+    c00 = s11 * s22 - s12 * s12
+    c01 = s02 * s12 - s01 * s22
+    c02 = s01 * s12 - s02 * s11
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
+    r = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
+    return (c00 * r, c01 * r, c02 * r, c11 * r, c12 * r, c22 * r)
+
+
+@njit(**_OPTS)
+def sym_vec(s, v):
+    """``S v`` for a symmetric ``S`` (15 flops)."""
+    s00, s01, s02, s11, s12, s22 = s
+    return (
+        s00 * v[0] + s01 * v[1] + s02 * v[2],
+        s01 * v[0] + s11 * v[1] + s12 * v[2],
+        s02 * v[0] + s12 * v[1] + s22 * v[2],
+    )
+
+
+@njit(**_OPTS)
+def sym_mat(s, m):
+    """``S M`` for a symmetric ``S`` and a general ``M`` (45 flops)."""
+    s00, s01, s02, s11, s12, s22 = s
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    return (
+        s00 * m00 + s01 * m10 + s02 * m20,
+        s00 * m01 + s01 * m11 + s02 * m21,
+        s00 * m02 + s01 * m12 + s02 * m22,
+        s01 * m00 + s11 * m10 + s12 * m20,
+        s01 * m01 + s11 * m11 + s12 * m21,
+        s01 * m02 + s11 * m12 + s12 * m22,
+        s02 * m00 + s12 * m10 + s22 * m20,
+        s02 * m01 + s12 * m11 + s22 * m21,
+        s02 * m02 + s12 * m12 + s22 * m22,
+    )
+
+
+@njit(**_OPTS)
+def mat_vec(m, v):
+    """``M v`` (15 flops)."""
+    return (
+        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
+        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(**_OPTS)
+def matT_vec(m, v):
+    """``M^T v`` (15 flops)."""
+    return (
+        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+    )
+
+
+@njit(**_OPTS)
+def matT_mat_sym(a, b):
+    """The upper triangle of ``A^T B`` where it is known to be symmetric (30 flops)."""
+    return (
+        a[0] * b[0] + a[3] * b[3] + a[6] * b[6],
+        a[0] * b[1] + a[3] * b[4] + a[6] * b[7],
+        a[0] * b[2] + a[3] * b[5] + a[6] * b[8],
+        a[1] * b[1] + a[4] * b[4] + a[7] * b[7],
+        a[1] * b[2] + a[4] * b[5] + a[7] * b[8],
+        a[2] * b[2] + a[5] * b[5] + a[8] * b[8],
+    )
+
+
+@njit(**_OPTS)
+def matT_mat(a, b):
+    """``A^T B`` (45 flops)."""
+    return (
+        a[0] * b[0] + a[3] * b[3] + a[6] * b[6],
+        a[0] * b[1] + a[3] * b[4] + a[6] * b[7],
+        a[0] * b[2] + a[3] * b[5] + a[6] * b[8],
+        a[1] * b[0] + a[4] * b[3] + a[7] * b[6],
+        a[1] * b[1] + a[4] * b[4] + a[7] * b[7],
+        a[1] * b[2] + a[4] * b[5] + a[7] * b[8],
+        a[2] * b[0] + a[5] * b[3] + a[8] * b[6],
+        a[2] * b[1] + a[5] * b[4] + a[8] * b[7],
+        a[2] * b[2] + a[5] * b[5] + a[8] * b[8],
+    )
+
+
+@njit(**_OPTS)
+def sub6(a, b):
+    """``A - B`` of two symmetric 3x3 (6-tuples)."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3], a[4] - b[4], a[5] - b[5])
+
+
+@njit(**_OPTS)
+def sym9(s):
+    """The symmetric 6-tuple ``s`` as a general 9-tuple."""
+    return (s[0], s[1], s[2], s[1], s[3], s[4], s[2], s[4], s[5])
+
+
+@njit(**_OPTS)
+def cross9(z, sign):
+    """``sign [z]x`` (the cross-product matrix) as a 9-tuple, from the 3-vector ``z``."""
+    z0, z1, z2 = sign * z[0], sign * z[1], sign * z[2]
+    return (0.0, -z2, z1, z2, 0.0, -z0, -z1, z0, 0.0)
+
+
+@njit(**_OPTS)
+def sub9(a, b):
+    """``A - B`` of two general 3x3 (9-tuples)."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3], a[4] - b[4], a[5] - b[5],
+            a[6] - b[6], a[7] - b[7], a[8] - b[8])  # fmt: skip
+
+
+@njit(**_OPTS)
+def sub3(a, b):
+    """``a - b`` of two 3-vectors."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])

@@ -1,0 +1,308 @@
+"""Block LDL^T sweeps of the flexible chain (numba): the symmetric system of the cells
+``[omega_i, Xs_i]`` of :func:`fibre_core.flexible.flexible_step` (its conventions, the
+rows of :mod:`fibre_core.chain_sweeps`) factorised without pivoting, exploiting symmetry.
+
+``ldl_planar``: the exactly split in-plane half of a planar chain (1x1 and 2x2 pivots);
+``ldl_full``: an out-of-plane chain; ``ldl_tensor``: a chain with sphere coefficient
+*tensors* (pressed on a wall). The two 6x6 sweeps share :func:`_ldl6`.
+
+The system (rotation rows scaled by ``1 / w_ref``, constraint rows by ``1 / h``) is
+symmetric quasi-definite in the order ``omega_0, Xs_0, omega_1, Xs_1, ...``: the rotation
+block (drag, inertia and the implicit bending ``k P``) is positive definite, the
+constraint block ``-C`` (``C`` the sphere mobilities ``1 / a_i`` or ``ainv_i``, symmetric
+positive definite, summed over each joint) negative definite, the couplings ``[z]x``
+and their transposes. Such a matrix has an LDL^T factorisation in any symmetric order,
+every pivot definite, without pivoting (Vanderbei 1995, SIAM J. Optim. 5(1):100-113,
+doi:10.1137/0805005). Its accuracy is not that of the pivoted LU, though: measured
+against exact rational solves, the relative error grows as ~2e-17 (k / a)^2 with the
+bending stiffness ratio ``k / a = kb dt / a_w`` (the pivoted LU: ~eps k / a): 2e-13 at
+k / a = 100, 2e-10 at 3000, O(1) at 1e8 (a stiff chain). :data:`LDL_MAX_STIFFNESS`
+bounds where :func:`fibre_core.flexible.flexible_step` takes these sweeps; stiffer
+chains keep the LU of :mod:`fibre_core.chain_sweeps`. The 3x3 pivots are inverted by
+cofactors; the algebra is in scalar tuples (:mod:`.block3`).
+
+``fac (n_max, 42)`` (:func:`ldl_workspace`) keeps per cell ``i``: ``G_i r`` (0:3, the
+omega forward solution), ``L_wx = G K`` (3:12), ``L_ww = -k G P`` (12:21), ``H r_x``
+(21:24), ``L_xw = H M`` (24:33), ``L_xx = H E`` (33:42), 3x3 blocks row-major.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .block3 import (
+    cross9,
+    inv_sym,
+    mat_vec,
+    matT_mat,
+    matT_mat_sym,
+    matT_vec,
+    sub3,
+    sub6,
+    sub9,
+    sym9,
+    sym_mat,
+    sym_vec,
+)  # fmt: skip
+
+_OPT = dict(cache=True, inline="always", error_model="numpy")
+
+#: Largest bending stiffness ratio ``kb dt / a_w`` (joint bending constant times the time
+#: step over the rotational drag and inertia coefficient) of a chain solved by the LDL^T
+#: sweeps (relative error ~2e-13 there; see the module docstring). The paper's fibres
+#: (E I = 2.6e-14 N m^2, d = 25 um) at dt = 1e-5 s: 83.
+LDL_MAX_STIFFNESS = 100.0
+
+
+@njit(cache=True)
+def ldl_workspace(nmax):
+    """Factors of the sweeps for chains of up to ``nmax`` spheres: ``(nmax, 42)``."""
+    return np.empty((nmax, 42))
+
+
+@njit(**_OPT)
+def _rot_rhs(bw, bend, kb_full, w_ref, i):
+    """Rotation right-hand side of sphere ``i`` (scaled by ``1 / w_ref``):
+    ``(bw_i + k_b (theta n_{i+1} - theta n_i)) / w_ref``."""
+    r = [0.0, 0.0, 0.0]
+    for c in range(3):
+        r[c] = (bw[i, c] + kb_full * (bend[i + 1, c] - bend[i, c])) / w_ref
+    return (r[0], r[1], r[2])
+
+
+@njit(**_OPT)
+def _add_proj(s, kk, t):
+    """``S + kk (I - t t^T)`` for a symmetric ``S`` (6-tuple) and unit ``t`` (24 flops)."""
+    t0, t1, t2 = t[0], t[1], t[2]
+    return (
+        s[0] + kk * (1.0 - t0 * t0), s[1] - kk * t0 * t1, s[2] - kk * t0 * t2,
+        s[3] + kk * (1.0 - t1 * t1), s[4] - kk * t1 * t2, s[5] + kk * (1.0 - t2 * t2),
+    )  # fmt: skip
+
+
+@njit(**_OPT)
+def _put(fac, i, o, v):
+    for c in range(len(v)):
+        fac[i, o + c] = v[c]
+
+
+@njit(**_OPT)
+def _get9(fac, i, o):
+    return (fac[i, o], fac[i, o + 1], fac[i, o + 2], fac[i, o + 3], fac[i, o + 4],
+            fac[i, o + 5], fac[i, o + 6], fac[i, o + 7], fac[i, o + 8])  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, vfree, fac, y):
+    """Block LDL^T of the 6x6-block chain system (see the module docstring) and the solve:
+    ``y (n_max, 6)`` gets ``[omega_i, Xs_i]`` (``Xs_{n-1} = 0``: the last cell has no
+    joint). Joint ``i`` couples ``Xs_i`` and ``Xs_{i+1}`` by ``E = sh C_{i+1}``, where the
+    sphere mobility ``C_i`` is ``1 / av[i]`` (``ainv`` is ``None``: the free chain, its
+    scalar products) or the tensor ``ainv[i] (3, 3)`` with ``vfree[i] = ainv_i b_i``.
+    ``sh = sx / h`` (1/m^2 times the scalings). Flops per cell, scalar: ~560 (factor and
+    forward) + 72 (back); tensor: ~660 + 72.
+    """
+    al = a_w / w_ref
+    k = kdt / w_ref
+    ident = (al, 0.0, 0.0, al, 0.0, al)
+    s = _add_proj(ident, k, tang[1]) if n > 1 else ident
+    r = _rot_rhs(bw, bend, kb_full, w_ref, 0)
+    kx = cross9(z[0], 1.0)
+    sxx = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    rx = sxe = rxe = (0.0, 0.0, 0.0)
+    sxe = sxx
+    for i in range(n):
+        if i < n - 1 and (i == 0 or ainv is not None):  # Xs_i pivot before elimination
+            if ainv is None:
+                c0 = -(1.0 / av[i] + 1.0 / av[i + 1]) * sh
+                sxx = (c0, 0.0, 0.0, c0, 0.0, c0)
+                rx = sub3((bv[i, 0] / av[i], bv[i, 1] / av[i], bv[i, 2] / av[i]),
+                          (bv[i + 1, 0] / av[i + 1], bv[i + 1, 1] / av[i + 1],
+                           bv[i + 1, 2] / av[i + 1]))  # fmt: skip
+            else:
+                sxx = (
+                    -(ainv[i, 0, 0] + ainv[i + 1, 0, 0]) * sh,
+                    -(ainv[i, 0, 1] + ainv[i + 1, 0, 1]) * sh,
+                    -(ainv[i, 0, 2] + ainv[i + 1, 0, 2]) * sh,
+                    -(ainv[i, 1, 1] + ainv[i + 1, 1, 1]) * sh,
+                    -(ainv[i, 1, 2] + ainv[i + 1, 1, 2]) * sh,
+                    -(ainv[i, 2, 2] + ainv[i + 1, 2, 2]) * sh,
+                )
+                rx = sub3(vfree[i], vfree[i + 1])
+            rx = (-rx[0] / h, -rx[1] / h, -rx[2] / h)
+            if i > 0:  # the tensor's Schur update of the elimination of Xs_{i-1}
+                sxx = sub6(sxx, sxe)
+                rx = sub3(rx, rxe)
+        # omega_i pivot G = S^-1: multipliers G K (on Xs_i), -k G P (on omega_{i+1})
+        g = inv_sym(s)
+        gw = sym_vec(g, r)
+        _put(fac, i, 0, gw)
+        if i == n - 1:
+            break
+        t = (tang[i + 1, 0], tang[i + 1, 1], tang[i + 1, 2])
+        lwx = sym_mat(g, kx)
+        gt = sym_vec(g, t)
+        lww = (k * (gt[0] * t[0] - g[0]), k * (gt[0] * t[1] - g[1]), k * (gt[0] * t[2] - g[2]),
+               k * (gt[1] * t[0] - g[1]), k * (gt[1] * t[1] - g[3]), k * (gt[1] * t[2] - g[4]),
+               k * (gt[2] * t[0] - g[2]), k * (gt[2] * t[1] - g[4]),
+               k * (gt[2] * t[2] - g[5]))  # fmt: skip
+        _put(fac, i, 3, lwx)
+        _put(fac, i, 12, lww)
+        sxx = sub6(sxx, matT_mat_sym(kx, lwx))
+        rx = sub3(rx, matT_vec(kx, gw))
+        m = sub9(cross9(z[i + 1], -1.0), matT_mat(kx, lww))
+        # next rotation pivot: A_{i+1} - k^2 P G P (P^T L_ww = -k P G P)
+        sn = _add_proj(ident, k, t)
+        if i + 1 < n - 1:
+            sn = _add_proj(sn, k, tang[i + 2])
+        pm = (1.0 - t[0] * t[0], -t[0] * t[1], -t[0] * t[2], -t[1] * t[0], 1.0 - t[1] * t[1],
+              -t[1] * t[2], -t[2] * t[0], -t[2] * t[1], 1.0 - t[2] * t[2])  # fmt: skip
+        pl = matT_mat_sym(pm, lww)
+        sn = (sn[0] + k * pl[0], sn[1] + k * pl[1], sn[2] + k * pl[2], sn[3] + k * pl[3],
+              sn[4] + k * pl[4], sn[5] + k * pl[5])  # fmt: skip
+        rn = _rot_rhs(bw, bend, kb_full, w_ref, i + 1)
+        tg = t[0] * gw[0] + t[1] * gw[1] + t[2] * gw[2]
+        rn = (rn[0] + k * (gw[0] - t[0] * tg), rn[1] + k * (gw[1] - t[1] * tg),
+              rn[2] + k * (gw[2] - t[2] * tg))  # fmt: skip
+        # Xs_i pivot H = SX^-1: multipliers H M (on omega_{i+1}), H E (on Xs_{i+1})
+        hh = inv_sym(sxx)
+        gx = sym_vec(hh, rx)
+        lxw = sym_mat(hh, m)
+        _put(fac, i, 21, gx)
+        _put(fac, i, 24, lxw)
+        s = sub6(sn, matT_mat_sym(m, lxw))
+        r = sub3(rn, matT_vec(m, gx))
+        kx = cross9(z[i + 1], 1.0)
+        if ainv is None:  # E = e I
+            e = sh * (1.0 / av[i + 1])  # as the tensor's sh * ainv (equal bit for bit there)
+            eh = (e * hh[0], e * hh[1], e * hh[2], e * hh[3], e * hh[4], e * hh[5])
+            _put(fac, i, 33, sym9(eh))
+            if i + 1 < n - 1:
+                kx = (kx[0] - e * lxw[0], kx[1] - e * lxw[3], kx[2] - e * lxw[6],
+                      kx[3] - e * lxw[1], kx[4] - e * lxw[4], kx[5] - e * lxw[7],
+                      kx[6] - e * lxw[2], kx[7] - e * lxw[5], kx[8] - e * lxw[8])  # fmt: skip
+                c1 = -(1.0 / av[i + 1] + 1.0 / av[i + 2]) * sh
+                sxx = (c1 - e * eh[0], -e * eh[1], -e * eh[2], c1 - e * eh[3], -e * eh[4],
+                       c1 - e * eh[5])  # fmt: skip
+                rx = (
+                    -(bv[i + 1, 0] / av[i + 1] - bv[i + 2, 0] / av[i + 2]) / h - e * gx[0],
+                    -(bv[i + 1, 1] / av[i + 1] - bv[i + 2, 1] / av[i + 2]) / h - e * gx[1],
+                    -(bv[i + 1, 2] / av[i + 1] - bv[i + 2, 2] / av[i + 2]) / h - e * gx[2],
+                )
+        else:  # E = sh ainv_{i+1} (symmetric)
+            j = i + 1
+            em = (sh * ainv[j, 0, 0], sh * ainv[j, 0, 1], sh * ainv[j, 0, 2], sh * ainv[j, 1, 0],
+                  sh * ainv[j, 1, 1], sh * ainv[j, 1, 2], sh * ainv[j, 2, 0], sh * ainv[j, 2, 1],
+                  sh * ainv[j, 2, 2])  # fmt: skip
+            lxx = sym_mat(hh, em)
+            _put(fac, i, 33, lxx)
+            kx = sub9(kx, matT_mat(lxw, em))
+            sxe = matT_mat_sym(em, lxx)
+            rxe = mat_vec(em, gx)
+    # back-substitution
+    w = (fac[n - 1, 0], fac[n - 1, 1], fac[n - 1, 2])
+    x = (0.0, 0.0, 0.0)
+    for c in range(3):
+        y[n - 1, c] = w[c]
+        y[n - 1, 3 + c] = 0.0
+    for i in range(n - 2, -1, -1):
+        x = sub3(sub3((fac[i, 21], fac[i, 22], fac[i, 23]), mat_vec(_get9(fac, i, 24), w)),
+                 mat_vec(_get9(fac, i, 33), x))  # fmt: skip
+        w = sub3(sub3((fac[i, 0], fac[i, 1], fac[i, 2]), mat_vec(_get9(fac, i, 3), x)),
+                 mat_vec(_get9(fac, i, 12), w))  # fmt: skip
+        for c in range(3):
+            y[i, c] = w[c]
+            y[i, 3 + c] = x[c]
+
+
+@njit(cache=True, error_model="numpy")
+def ldl_full(n, z, tang, bend, av, bv, bw, kb_full, kdt, a_w, w_ref, sx, h, fac, y):
+    """The 6x6-block sweep of an out-of-plane chain of :func:`fibre_core.flexible.flexible_step`
+    (scalar sphere coefficients ``av (n,)`` kg/s, ``bv (n, 3)`` N, ``bw (n, 3)`` N m;
+    ``fac`` from :func:`ldl_workspace`; ``y (n_max, 6)`` gets ``[omega_i, Xs_i]``):
+    :func:`_ldl6` with ``E = sx / (h a_{i+1}) I``."""
+    _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sx / h, h, av, bv, None, None, fac, y)
+
+
+@njit(cache=True, error_model="numpy")
+def ldl_tensor(n, z, tang, bend, ainv, vfree, bw, kb_full, kdt, a_w, w_ref, sx, h, fac, y):
+    """The 6x6-block sweep with a sphere coefficient *tensor*: sphere ``i`` moves with
+    ``v_i = ainv_i (b_i + X_{i-1} - X_i)`` (``ainv (n, 3, 3)`` symmetric positive definite,
+    m/(N s); ``vfree_i = ainv_i b_i``, m/s), the chain pressed on a wall
+    (:mod:`fibre_core.contact`). With ``ainv = I / a`` it is :func:`ldl_full` (tested
+    equal to round-off)."""
+    # av, bv unread with a tensor: placeholders of their types (numba prunes only ``None``)
+    _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sx / h, h, vfree[0], vfree, ainv,
+          vfree, fac, y)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def ldl_planar(n, z, tang, bend, av, bv, bw, kb, kdt, a_w, w_ref, sx, h, fac, y):
+    """Block LDL^T on the in-plane unknowns ``omega_z, (Xs_x, Xs_y)`` of a planar chain.
+
+    The in-plane half of :func:`ldl_full` (same scalings; ``P_zz = 1`` in the plane):
+    1x1 omega pivots, 2x2 Xs pivots, no pivoting (quasi-definite, see the module
+    docstring). ``fac`` holds the factors (11 a cell); the solution goes to ``y (n, 6)``
+    in the full layout (zeros out of plane). Flops per cell: ~75 (factor and forward),
+    18 (back-substitution).
+    """
+    al = a_w / w_ref
+    k = kdt / w_ref
+    sh = sx / h
+    s = al + k if n > 1 else al
+    kx0, kx1 = -z[0, 1], z[0, 0]
+    s00 = s11 = -(1.0 / av[0] + 1.0 / av[1]) * sh if n > 1 else 1.0
+    s01 = rx0 = rx1 = 0.0
+    if n > 1:
+        rx0 = -(bv[0, 0] / av[0] - bv[1, 0] / av[1]) / h
+        rx1 = -(bv[0, 1] / av[0] - bv[1, 1] / av[1]) / h
+    rn = m0 = m1 = gx0 = gx1 = 0.0
+    for i in range(n):
+        rot = (bw[i, 2] + kb * (bend[i + 1, 2] - bend[i, 2])) / w_ref
+        r = rot if i == 0 else rn + rot
+        if i > 0:
+            r = r - m0 * gx0 - m1 * gx1  # the Schur update of the elimination of Xs_{i-1}
+        g = 1.0 / s
+        gw = g * r
+        fac[i, 0] = gw
+        if i == n - 1:
+            break
+        l0, l1 = g * kx0, g * kx1
+        lww = -k * g
+        fac[i, 1], fac[i, 2], fac[i, 3] = l0, l1, lww
+        s00 -= kx0 * l0
+        s01 -= kx0 * l1
+        s11 -= kx1 * l1
+        rx0 -= kx0 * gw
+        rx1 -= kx1 * gw
+        zp0, zp1 = -z[i + 1, 1], z[i + 1, 0]
+        m0, m1 = zp0 - kx0 * lww, zp1 - kx1 * lww
+        sn = al + k + (k if i + 1 < n - 1 else 0.0) + k * lww
+        rn = k * gw
+        inv = 1.0 / (s00 * s11 - s01 * s01)
+        h00, h01, h11 = s11 * inv, -s01 * inv, s00 * inv
+        gx0, gx1 = h00 * rx0 + h01 * rx1, h01 * rx0 + h11 * rx1
+        lx0, lx1 = h00 * m0 + h01 * m1, h01 * m0 + h11 * m1
+        e = sh / av[i + 1]
+        fac[i, 4], fac[i, 5], fac[i, 6], fac[i, 7] = gx0, gx1, lx0, lx1
+        fac[i, 8], fac[i, 9], fac[i, 10] = e * h00, e * h01, e * h11
+        s = sn - m0 * lx0 - m1 * lx1
+        if i + 1 < n - 1:
+            kx0, kx1 = zp0 - e * lx0, zp1 - e * lx1
+            c1 = -(1.0 / av[i + 1] + 1.0 / av[i + 2]) * sh
+            ee = e * e
+            s00, s01, s11 = c1 - ee * h00, -ee * h01, c1 - ee * h11
+            rx0 = -(bv[i + 1, 0] / av[i + 1] - bv[i + 2, 0] / av[i + 2]) / h - e * gx0
+            rx1 = -(bv[i + 1, 1] / av[i + 1] - bv[i + 2, 1] / av[i + 2]) / h - e * gx1
+    w = fac[n - 1, 0]
+    x0 = x1 = 0.0
+    y[n - 1, 2] = w
+    y[n - 1, 3] = y[n - 1, 4] = 0.0
+    for i in range(n - 2, -1, -1):
+        x0, x1 = (fac[i, 4] - fac[i, 6] * w - fac[i, 8] * x0 - fac[i, 9] * x1,
+                  fac[i, 5] - fac[i, 7] * w - fac[i, 9] * x0 - fac[i, 10] * x1)  # fmt: skip
+        w = fac[i, 0] - fac[i, 1] * x0 - fac[i, 2] * x1 - fac[i, 3] * w
+        y[i, 2], y[i, 3], y[i, 4] = w, x0, x1
+    for i in range(n):
+        y[i, 0] = y[i, 1] = y[i, 5] = 0.0
