@@ -311,6 +311,44 @@ def wall_distance(walls, x, y, guess):
 
 
 @njit(cache=True, error_model="numpy")
+def surely_clear(walls, pos, f, n, vel, dt, reach):
+    """Whether no sphere of chain ``f`` (``n`` spheres, ``pos (nf, n_max, 3)`` m, end-of-step
+    velocities ``vel (n_max, 3)`` m/s) can be within ``reach`` (m) of a wall in this step
+    of ``dt`` (s): ``D_i + dt min(v_i . n_i, 0) >= reach`` for every sphere, ``D_i`` the
+    :func:`wall_distance`. A conservative exact filter, no :func:`wall_distance` call.
+
+    With ``need = reach + dt max_i |v_i,xy|``, take the window ``x in [x_min - need,
+    x_max + need]`` of the chain's spheres and ``y_low``, the smallest wall height
+    ``wy`` at the vertices of the segments meeting it (the flat continuations beyond the
+    ends included: the end vertices). A wall point in the window is at least ``y_low -
+    |y_i|`` from sphere ``i`` (its height is at least ``y_low``; the channel is symmetric,
+    the nearer wall is the one on the sphere's side), one outside at least ``need``
+    (horizontally). So when ``y_low - max_i |y_i| >= need`` every sphere is inside, at
+    least ``need`` from every wall point, and :func:`wall_distance`, the distance to
+    part of the wall polyline, only larger: ``D_i - dt |v_i . n_i| >= reach``. A margin
+    of 1e-9 ``reach`` covers round-off: the decision of the per-sphere test is unchanged
+    whenever this returns True.
+    """
+    wx = walls[0]
+    wy = walls[1]
+    x_lo = x_hi = pos[f, 0, 0]
+    y_abs = 0.0
+    v2 = 0.0
+    for i in range(n):
+        x_lo = min(x_lo, pos[f, i, 0])
+        x_hi = max(x_hi, pos[f, i, 0])
+        y_abs = max(y_abs, abs(pos[f, i, 1]))
+        v2 = max(v2, vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+    need = (reach + dt * math.sqrt(v2)) * (1.0 + 1e-9)
+    lo = _segment(wx, x_lo - need, -1)
+    hi = _segment(wx, x_hi + need, lo)
+    y_low = wy[lo]
+    for k in range(lo + 1, hi + 2):
+        y_low = min(y_low, wy[k])
+    return y_low - y_abs >= need
+
+
+@njit(cache=True, error_model="numpy")
 def _gap_kernel(points, walls, dist, normal):
     g = 0
     for k in range(points.shape[0]):

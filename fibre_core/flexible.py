@@ -31,7 +31,7 @@ from .chain_sweeps import (
     _sweep_tensor,
     sweep_workspace,
 )
-from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
+from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, surely_clear, wall_distance
 from .drag import drag_factor
 from .kernels import rotate
 
@@ -146,7 +146,9 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             vnew[i, c] = (bv[i, c] + xm - xp) / av[i]
     # ---- contact: chains within reach of a wall (semi-smooth Newton, friction)
     near = False
-    if with_walls:
+    # the per-sphere distances only serve a chain within reach: skipped when the exact
+    # conservative bound of contact.surely_clear says none can be (the same decision)
+    if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
         seg = 0
         for i in range(n):
             dist[i], nrm[i, 0], nrm[i, 1], seg = wall_distance(
