@@ -76,6 +76,8 @@ def _flip_vorticity(a: int, b: int) -> str:
 
 _OMEGA = {"x": (2, 1), "y": (0, 2), "z": (1, 0)}
 _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/flexible.py"}
+#: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
+_SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py")
 
 MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
@@ -119,24 +121,27 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "bending-sign",
-        "flexible kernel: the bending torque k_b theta n flipped in every sweep",
-        (
+        "flexible kernel: the bending torque k_b theta n flipped in every sweep (LU and LDL^T)",
+        tuple(
             Edit(
-                "fibre_core/chain_sweeps.py",
+                path,
                 r"(\bkb\w*(?:\[f\])?)\s*\*\s*\(\s*bend\[i \+ 1, (\w+)\]\s*-\s*bend\[i, \2\]\s*\)",
                 r"\1 * (bend[i, \2] - bend[i + 1, \2])",
-            ),
+            )
+            for path in _SWEEPS
         ),
     ),
     Mutation(
         "bending-sign-3d-sweep",
-        "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, wall)",
-        (
+        "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, wall;"
+        " the rotation rows shared by the free and wall-contact sweeps, LU and LDL^T)",
+        tuple(
             Edit(
-                "fibre_core/chain_sweeps.py",
+                path,
                 r"(\bkb_full)\s*\*\s*\(\s*bend\[i \+ 1, c\]\s*-\s*bend\[i, c\]\s*\)",
                 r"\1 * (bend[i, c] - bend[i + 1, c])",
-            ),
+            )
+            for path in _SWEEPS
         ),
     ),
 )

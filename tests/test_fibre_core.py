@@ -401,3 +401,64 @@ def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
     _sweep_tensor(n, z, tang, bend, ainv, vfree, bw, *args, sweep_workspace(n), y_tensor)
     assert np.isfinite(y_full).all() and np.abs(y_full[:, :3]).max() > 0
     np.testing.assert_allclose(y_tensor, y_full, rtol=1e-13, atol=0)
+
+
+@pytest.mark.parametrize("k_over_a", [1.0, 100.0])
+def test_ldl_sweeps_solve_the_lu_sweeps_system(k_over_a):
+    # the block LDL^T sweeps (chain_ldl) and the pivoted-LU block Thomas (chain_sweeps)
+    # solve the same system: free 3D, wall tensor and planar, to round-off up to the
+    # stiffness ratio chain_ldl.LDL_MAX_STIFFNESS where flexible_step takes them
+    from fibre_core import chain_ldl, chain_sweeps
+
+    assert k_over_a <= chain_ldl.LDL_MAX_STIFFNESS
+    rng = np.random.default_rng(7)
+    n = 14
+    z = np.array([0.3, 0.5, 0.81]) + 0.2 * rng.normal(size=(n, 3))
+    planar = np.zeros((n, 3))
+    planar[:, :2] = z[:, :2]
+    out = {}
+    for name, zz in (("full", z), ("planar", planar)):
+        zz = zz / np.linalg.norm(zz, axis=1, keepdims=True)
+        tang = np.zeros((n + 1, 3))
+        tang[1:n] = zz[:-1] + zz[1:]
+        tang[1:n] /= np.linalg.norm(tang[1:n], axis=1, keepdims=True)
+        bend = np.zeros((n + 1, 3))
+        bend[1:n] = 0.01 * rng.normal(size=(n - 1, 3))
+        av = 1e-6 * (1.0 + rng.random(n))
+        bv, bw = 1e-9 * rng.normal(size=(n, 3)), 1e-19 * rng.normal(size=(n, 3))
+        if name == "planar":
+            bend[:, :2] = bv[:, 2] = bw[:, :2] = 0.0
+        a_w = 1e-16
+        args = (10 * k_over_a * a_w, k_over_a * a_w, a_w, a_w, a_w / 12.5e-6, 12.5e-6)
+        y_lu, y_ldl = np.zeros((n, 6)), np.zeros((n, 6))
+        if name == "planar":
+            chain_sweeps._sweep_planar(
+                n, zz, tang, bend, av, bv, bw, *args, chain_sweeps.sweep_workspace(n), y_lu
+            )
+            chain_ldl.ldl_planar(
+                n, zz, tang, bend, av, bv, bw, *args, chain_ldl.ldl_workspace(n), y_ldl
+            )
+            out[name] = (y_lu, y_ldl)
+            continue
+        chain_sweeps._sweep_full(
+            n, zz, tang, bend, av, bv, bw, *args, chain_sweeps.sweep_workspace(n), y_lu
+        )
+        chain_ldl.ldl_full(n, zz, tang, bend, av, bv, bw, *args, chain_ldl.ldl_workspace(n), y_ldl)
+        out[name] = (y_lu, y_ldl)
+        # a wall tensor: a stiffer normal direction on some spheres (symmetric positive definite)
+        ainv = np.zeros((n, 3, 3))
+        for i in range(n):
+            nv = np.array([np.cos(i), np.sin(i), 0.0])
+            ainv[i] = (np.eye(3) - (0.9 if i % 3 == 0 else 0.0) * np.outer(nv, nv)) / av[i]
+        vfree = np.einsum("irc,ic->ir", ainv, bv)
+        y_lu, y_ldl = np.zeros((n, 6)), np.zeros((n, 6))
+        ws = chain_sweeps.sweep_workspace(n)
+        chain_sweeps._sweep_tensor(n, zz, tang, bend, ainv, vfree, bw, *args, ws, y_lu)
+        fac = chain_ldl.ldl_workspace(n)
+        chain_ldl.ldl_tensor(n, zz, tang, bend, ainv, vfree, bw, *args, fac, y_ldl)
+        out["tensor"] = (y_lu, y_ldl)
+    for name, (y_lu, y_ldl) in out.items():
+        scale = np.abs(y_lu).max(axis=0)
+        assert (scale[2:5] > 0).all(), name
+        err = np.abs(y_ldl - y_lu).max(axis=0) / np.where(scale > 0, scale, 1.0)
+        assert err.max() < 1e-10, (name, err)
