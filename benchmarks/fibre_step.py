@@ -13,22 +13,21 @@ division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
 * rigid (``kernels.rigid_step``): 70 per sphere (velocity, slip, drag, the sums of the
   6x6 system, vorticity) + 42 for the direction (``rotate``) and ~330 per fibre for the
   6x6 solve: ~80 per sphere at 40 spheres;
-* flexible, planar (``flexible._chain_step`` + ``chain_sweeps._sweep_planar``): forces 40,
-  joint bend and tangent 32, 3x3-block sweep 150 (fill 15, Schur update 40, pivoted 3x3
-  solve with 4 right-hand sides 75, back-substitution 18), velocities 15, update and
-  closure 95: ~330 (unchanged by the rewrite of issue 14);
-* flexible, 3D (``chain_sweeps._sweep_full``): the sweep is 6x6 blocks (fill 60, Schur
-  update 250, pivoted 6x6 solve with 7 right-hand sides 590, back-substitution 72):
-  ~1100. Before issue 14: ~1150 (the Schur update was 300: the rotation rows of the
-  lower block ``[-k P | [z]x]`` now skip the zero diagonal of ``[z]x``, 5 products a
-  column instead of 6).
+* flexible, planar (``flexible._chain_step`` + ``chain_ldl.ldl_planar``): forces 40,
+  joint bend and tangent 32, block LDL^T sweep ~110 (1x1 and 2x2 pivots: factor and
+  forward ~94, back-substitution 18), velocities 15, update and closure 95: ~290
+  (the pivoted-LU block Thomas of ``chain_sweeps._sweep_planar``, still taken by stiff
+  chains, ``kb dt / a_w > chain_ldl.LDL_MAX_STIFFNESS``: sweep 150, ~330);
+* flexible, 3D (``chain_ldl.ldl_full``): the block LDL^T sweep with 3x3 pivots ~640
+  (factor and forward ~570: two cofactor inverses 60, multipliers 150, Schur updates
+  ~300, right-hand sides ~60; back-substitution 72): ~770. The pivoted LU of
+  ``chain_sweeps._sweep_full`` (stiff chains): 6x6 blocks (fill 60, Schur update 250,
+  pivoted 6x6 solve with 7 right-hand sides 590, back-substitution 72): ~1100.
 
-The rewrite of issue 14 keeps the pivoted LU and its order of operations: the reference
-runs of ``tests/test_kernel_golden.py`` compare round-off residues (the closed joints'
-gaps, ~1e-19 m) and contact histories, and a change of the last bit (FMA contraction
-alone) fails them. A block LDL^T of the symmetric quasi-definite system with 3x3 pivots
-and no pivoting would take ~580 flops for the 3D sweep and ~90 for the planar one
-(measured 2x faster on 3D chains), with ~1e-13 relative differences in omega per step.
+The LDL^T sweeps (symmetric quasi-definite system, no pivoting; Vanderbei 1995,
+doi:10.1137/0805005) differ from the LU by round-off (~1e-13 relative in omega per step
+at ``kb dt / a_w`` ~ 100, growing as its square: hence the stiffness limit), within the
+tolerances of ``tests/test_kernel_golden.py``.
 
 The peak is measured with a single-threaded 1024^2 matrix multiply (numpy's BLAS, FMA).
 
@@ -51,7 +50,7 @@ from fibre_core import FibreProperties, release, simple_shear, simulate  # noqa:
 from fibre_core.orientation3d import half_sphere_design  # noqa: E402
 
 #: Flops per segment-step (see the module docstring).
-FLOPS = {"rigid": 80, "flexible": 330, "flexible-3d": 1100}
+FLOPS = {"rigid": 80, "flexible": 290, "flexible-3d": 770}
 
 
 def peak_flops(n: int = 1024, repeat: int = 5) -> float:
