@@ -376,15 +376,11 @@ def test_planar_sweep_equals_the_full_sweep():
     assert np.isfinite(c.f_pos).all() and np.abs(c.f_dir[0, :, 2]).max() > 0
 
 
-def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
-    # the wall-contact sweep with ainv = I / a solves the system of the free chain (to
-    # round-off: sx / h * (1 / a) against sx / h / a)
-    from fibre_core.chain_sweeps import _sweep_full, _sweep_tensor, sweep_workspace
-
-    rng = np.random.default_rng(5)
-    n = 12
-    z = rng.normal(size=(n, 3))
-    z /= np.linalg.norm(z, axis=1, keepdims=True)
+def _chain_system(rng, z):
+    """Inputs of the chain sweeps for directions ``z (n, 3)`` (normalised here): unit
+    ``z``, joint tangents, bends (rad), ``av``, ``bv``, ``bw`` (random, SI magnitudes)."""
+    n = z.shape[0]
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
     tang = np.zeros((n + 1, 3))
     tang[1:n] = z[:-1] + z[1:]
     tang[1:n] /= np.linalg.norm(tang[1:n], axis=1, keepdims=True)
@@ -392,6 +388,17 @@ def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
     bend[1:n] = 0.01 * rng.normal(size=(n - 1, 3))
     av = 1e-6 * (1.0 + rng.random(n))
     bv, bw = 1e-9 * rng.normal(size=(n, 3)), 1e-19 * rng.normal(size=(n, 3))
+    return z, tang, bend, av, bv, bw
+
+
+def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
+    # the wall-contact sweep with ainv = I / a solves the system of the free chain (to
+    # round-off: sx / h * (1 / a) against sx / h / a)
+    from fibre_core.chain_sweeps import _sweep_full, _sweep_tensor, sweep_workspace
+
+    rng = np.random.default_rng(5)
+    n = 12
+    z, tang, bend, av, bv, bw = _chain_system(rng, rng.normal(size=(n, 3)))
     ainv = np.zeros((n, 3, 3))
     ainv[:, range(3), range(3)] = 1.0 / av[:, None]
     vfree = bv / av[:, None]
@@ -418,14 +425,7 @@ def test_ldl_sweeps_solve_the_lu_sweeps_system(k_over_a):
     planar[:, :2] = z[:, :2]
     out = {}
     for name, zz in (("full", z), ("planar", planar)):
-        zz = zz / np.linalg.norm(zz, axis=1, keepdims=True)
-        tang = np.zeros((n + 1, 3))
-        tang[1:n] = zz[:-1] + zz[1:]
-        tang[1:n] /= np.linalg.norm(tang[1:n], axis=1, keepdims=True)
-        bend = np.zeros((n + 1, 3))
-        bend[1:n] = 0.01 * rng.normal(size=(n - 1, 3))
-        av = 1e-6 * (1.0 + rng.random(n))
-        bv, bw = 1e-9 * rng.normal(size=(n, 3)), 1e-19 * rng.normal(size=(n, 3))
+        zz, tang, bend, av, bv, bw = _chain_system(rng, zz)
         if name == "planar":
             bend[:, :2] = bv[:, 2] = bw[:, :2] = 0.0
         a_w = 1e-16
