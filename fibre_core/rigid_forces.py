@@ -1,12 +1,14 @@
 """Sums over the spheres of a rigid chain: the forces of its 6x6 system (numba).
 
 Split from :func:`fibre_core.kernels.rigid_step` so that the sphere loop, the hot loop of
-every rigid population, runs as straight-line code the compiler vectorises across
-spheres (AVX2: four at a time): the particle Reynolds numbers first, then the drag
-coefficients (the Stokes limit needs no table lookup), then the sums. Compiled with
-``fastmath={"reassoc", "contract"}``: the sums may be reordered (partial sums per SIMD
-lane) and multiply-adds fused. Nothing else of fast-math (no finite-math or
-reciprocal approximations). The results differ from strict left-to-right summation by
+every rigid population, runs as straight-line code: the particle Reynolds numbers first,
+then the drag coefficients (the Stokes limit needs no table lookup), then the sums.
+Compiled with ``fastmath={"contract"}`` only (fused multiply-adds; the sums keep their
+left-to-right order). Reassociation (``"reassoc"``) would let the compiler vectorise the
+sums across spheres, but it peels the loop by the memory alignment of the flow arrays,
+so the rounding of a sum depended on where the buffers were allocated: the same case
+gave last-digit differences between two processes (``tests/test_sweep.py``, a sweep
+variant against the single run). The results differ from the former kernel by
 round-off (``tests/test_kernel_golden.py``).
 """
 
@@ -22,7 +24,7 @@ from .drag import MORSI_ALEXANDER, drag_factor
 RE_STOKES = float(MORSI_ALEXANDER[0, 0])
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _slip_reynolds(u, o, n, d, nu, v0x, v0y, v0z, wpx, wpy, wpz, re):
     """``re[i] = |u_i - v_i| d / nu`` of sphere ``i`` at ``s_i = (i - (n-1)/2) d`` moving
     with ``v_i = V + s_i (W x p)``."""
@@ -34,7 +36,7 @@ def _slip_reynolds(u, o, n, d, nu, v0x, v0y, v0z, wpx, wpy, wpz, re):
         re[i] = math.sqrt(ex * ex + ey * ey + ez * ez) * d / nu
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _sums(u, grad, o, n, d, m_dt, v0x, v0y, v0z, px, py, pz, wpx, wpy, wpz, cd):
     """The sums of the rigid system over the spheres, drag coefficients ``cd (n,)``
     (kg/s): ``(A, S1, S2, F (3), G (3), 2 Omega-sum (3))`` with ``a_i = m/dt + cd_i``,
