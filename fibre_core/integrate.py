@@ -23,8 +23,6 @@ from .flexible import joint_gaps, max_joint_angles
 from .flow_form import FLOW_LINEAR, FLOW_PRECOMPUTED, flow_form
 from .flows import check_flow_values
 from .fused_step import (
-    MAX_DEFECT,  # noqa: F401 - re-exported
-    MAX_ROTATION_PER_STEP,  # noqa: F401 - re-exported
     OUT_BAD,
     OUT_DEFECT,
     OUT_OMEGA,
