@@ -66,10 +66,12 @@ def ldl_workspace(nmax):
 def _rot_rhs(bw, bend, kb_full, w_ref, i):
     """Rotation right-hand side of sphere ``i`` (scaled by ``1 / w_ref``):
     ``(bw_i + k_b (theta n_{i+1} - theta n_i)) / w_ref``."""
-    r = [0.0, 0.0, 0.0]
-    for c in range(3):
-        r[c] = (bw[i, c] + kb_full * (bend[i + 1, c] - bend[i, c])) / w_ref
-    return (r[0], r[1], r[2])
+    # a tuple, not a list: a list is a heap allocation in the sweep's inner loop
+    return (
+        (bw[i, 0] + kb_full * (bend[i + 1, 0] - bend[i, 0])) / w_ref,
+        (bw[i, 1] + kb_full * (bend[i + 1, 1] - bend[i, 1])) / w_ref,
+        (bw[i, 2] + kb_full * (bend[i + 1, 2] - bend[i, 2])) / w_ref,
+    )
 
 
 @njit(**_OPT)
@@ -86,6 +88,13 @@ def _add_proj(s, kk, t):
 def _add6(a, b):
     """``A + B`` of two symmetric 3x3 (6-tuples)."""
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5])
+
+
+@njit(**_OPT)
+def _row3(a, i):
+    """Row ``i`` of an ``(m, 3)`` array as a 3-tuple (no array view: a view would take
+    a reference count, two atomic operations and calls, in the sweep's inner loop)."""
+    return (a[i, 0], a[i, 1], a[i, 2])
 
 
 @njit(**_OPT)
@@ -119,10 +128,10 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
     ih = 1.0 / h
     ident = (al, 0.0, 0.0, al, 0.0, al)
     zero6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    q_next = _add_proj(zero6, k, tang[1]) if n > 1 else zero6  # k P_{i+1}, carried
+    q_next = _add_proj(zero6, k, _row3(tang, 1)) if n > 1 else zero6  # k P_{i+1}, carried
     s = _add6(ident, q_next)
     r = _rot_rhs(bw, bend, kb_full, w_ref, 0)
-    kx = cross9(z[0], 1.0)
+    kx = cross9(_row3(z, 0), 1.0)
     sxx = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     rx = sxe = rxe = (0.0, 0.0, 0.0)
     sxe = sxx
@@ -146,7 +155,7 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
                     -(ainv[i, 1, 2] + ainv[i + 1, 1, 2]) * sh,
                     -(ainv[i, 2, 2] + ainv[i + 1, 2, 2]) * sh,
                 )
-                rx = sub3(vfree[i], vfree[i + 1])
+                rx = sub3(_row3(vfree, i), _row3(vfree, i + 1))
             rx = (-rx[0] * ih, -rx[1] * ih, -rx[2] * ih)
             if i > 0:  # the tensor's Schur update of the elimination of Xs_{i-1}
                 sxx = sub6(sxx, sxe)
@@ -184,7 +193,7 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
         # P G P = G - u t^T - t u^T, u = G t - (t.G t) t / 2
         sn = _add6(ident, q_next)
         if i + 1 < n - 1:
-            q_next = _add_proj(zero6, k, tang[i + 2])
+            q_next = _add_proj(zero6, k, _row3(tang, i + 2))
             sn = _add6(sn, q_next)
         tg = t[0] * gt[0] + t[1] * gt[1] + t[2] * gt[2]
         u0, u1, u2 = gt[0] - 0.5 * tg * t[0], gt[1] - 0.5 * tg * t[1], gt[2] - 0.5 * tg * t[2]
@@ -205,7 +214,7 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
         _put(fac, i, 24, lxw)
         s = sub6(sn, matT_mat_sym(m, lxw))
         r = sub3(rn, matT_vec(m, gx))
-        kx = cross9(z[i + 1], 1.0)
+        kx = cross9(_row3(z, i + 1), 1.0)
         if ainv is None:  # E = e I
             e = sh * ia1
             eh = (e * hh[0], e * hh[1], e * hh[2], e * hh[3], e * hh[4], e * hh[5])

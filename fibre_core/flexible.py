@@ -65,9 +65,8 @@ def _planar(f, o, n, z, vel, omega, u, grad):
             return False
         if omega[f, i, 1] != 0.0 or u[o + i, 2] != 0.0:
             return False
-        g = grad[o + i]
         for c in range(3):
-            if g[2, c] != 0.0 or g[c, 2] != 0.0:
+            if grad[o + i, 2, c] != 0.0 or grad[o + i, c, 2] != 0.0:
                 return False
     return True
 
