@@ -138,8 +138,8 @@ MUTATIONS: tuple[Mutation, ...] = (
         tuple(
             Edit(
                 path,
-                r"(\bkb_full)\s*\*\s*\(\s*bend\[i \+ 1, c\]\s*-\s*bend\[i, c\]\s*\)",
-                r"\1 * (bend[i, c] - bend[i + 1, c])",
+                r"(\bkb_full)\s*\*\s*\(\s*bend\[i \+ 1, (c|\d)\]\s*-\s*bend\[i, \2\]\s*\)",
+                r"\1 * (bend[i, \2] - bend[i + 1, \2])",
             )
             for path in _SWEEPS
         ),
