@@ -29,6 +29,10 @@ from numba import njit
 from .contact import Walls
 from .flow_form import FLOW_FIELD, FlowForm
 
+#: Newton step (in the isoparametric s, t) below which the inversion of a cell's bilinear
+#: map has converged (see :func:`_locate`).
+NEWTON_STEP_TOL = 1e-9
+
 
 @njit(cache=True, error_model="numpy")
 def _search(arr, v):
@@ -89,7 +93,12 @@ def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
         jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
         jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
         return i, j, s, t, jxs, jxt, jys, jyt
-    # Newton on the bilinear map (boundary rows, the column across the inlet kink)
+    # Newton on the bilinear map (boundary rows, the column across the inlet kink). It
+    # stops once a step is below NEWTON_STEP_TOL: the error left after that step is of
+    # its square (quadratic convergence), far below round-off. A tolerance of 1e-12 sat
+    # under the round-off floor of (s, t) (~1e-11 for 0.1 m coordinates in 1e-4 m cells):
+    # 38 % of the points in the paper field's wall rows spun to the 8-iteration cap,
+    # 4.8 iterations on average; 2.0 now (a sample of 2,637 wall-row points).
     jxs = jxt = jys = jyt = 0.0
     for _ in range(8):
         jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
@@ -103,7 +112,7 @@ def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
         dt = (-jys * rx + jxs * ry) * inv
         s += ds
         t += dt
-        if abs(ds) + abs(dt) < 1e-12:
+        if abs(ds) + abs(dt) < NEWTON_STEP_TOL:
             break
     return i, j, s, t, jxs, jxt, jys, jyt
 
