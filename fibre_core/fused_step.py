@@ -283,27 +283,35 @@ def advance_block(
         seg_steps += n
         done += 1
         # 5. contact episodes, time in contact and the smallest gap of each fibre
+        # (the fibres stepped; a stopped fibre's books are closed)
         if contact_on:
             for b in range(rid.shape[0]):
-                _contact_books(rid[b], touch_r[b] > 0 and off_r[b] >= 0, gap_r[b], dt,
-                               touches, wall_time, gap_min, in_contact)  # fmt: skip
-                gap_r[b] = gap_min[rid[b]]
+                if off_r[b] >= 0:
+                    _contact_books(rid[b], touch_r[b] > 0, gap_r[b], dt, touches, wall_time,
+                                   gap_min, in_contact)  # fmt: skip
+                    gap_r[b] = gap_min[rid[b]]
             for b in range(fid.shape[0]):
-                _contact_books(fid[b], touch_f[b] > 0 and off_f[b] >= 0, gap_f[b], dt,
-                               touches, wall_time, gap_min, in_contact)  # fmt: skip
-                gap_f[b] = gap_min[fid[b]]
-        # stability: detect blow-up before anything is passed on
+                if off_f[b] >= 0:
+                    _contact_books(fid[b], touch_f[b] > 0, gap_f[b], dt, touches, wall_time,
+                                   gap_min, in_contact)  # fmt: skip
+                    gap_f[b] = gap_min[fid[b]]
+        # stability: detect blow-up before anything is passed on (the fibres stepped: a
+        # stopped fibre keeps the state its last step was checked with)
         om = 0.0
         finite = True
         for b in range(rid.shape[0]):
+            if off_r[b] < 0:
+                continue
             for c in range(3):
                 om = max(om, abs(r_omega[b, c]))
                 finite = finite and math.isfinite(r_centre[b, c])
             # max() drops NaN: test it apart
             finite = finite and math.isfinite(r_omega[b, 0] + r_omega[b, 1] + r_omega[b, 2])
         for b in range(fid.shape[0]):
+            if off_f[b] < 0:
+                continue
             ob = 0.0
-            for i in range(f_omega.shape[1]):
+            for i in range(nseg_f[b]):
                 for c in range(3):
                     ob = max(ob, abs(f_omega[b, i, c]))
                     finite = finite and math.isfinite(f_omega[b, i, c])
