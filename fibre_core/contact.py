@@ -256,26 +256,48 @@ def _segment_offset(x0, y0, x1, y1, x, y):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _candidate(wx, wy, k, last, x, y):
+    """Offset ``(rx, ry)`` of (x, y) from its nearest point on segment ``k`` of the top
+    wall polyline; ``k = -1`` and ``k = last + 1``: the flat continuations beyond the ends."""
+    if k < 0 or k > last:
+        # nearest point of the half-line y = wy[end] beyond that end
+        rx = x - (min(x, wx[0]) if k < 0 else max(x, wx[last + 1]))
+        ry = y - (wy[0] if k < 0 else wy[last + 1])
+        return rx, ry
+    return _segment_offset(wx[k], wy[k], wx[k + 1], wy[k + 1], x, y)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _polyline_distance(wx, wy, m, last, x, y, inside):
     """Signed distance (> 0 when ``inside``) of (x, y) to the top wall polyline near
     segment ``m`` and the inward unit normal (the unit vector from the nearest point to
-    (x, y); on the wall, the segment's lower normal). The three candidates are compared
-    by squared distance; one square root and one normalisation for the nearest."""
-    best = 1e300
-    bx = 0.0
-    by = -1.0
-    bk = m
-    # segments -1 and last + 1: the flat continuations beyond the ends
-    for k in range(m - 1, m + 2):
-        if k < 0 or k > last:
-            # nearest point of the half-line y = wy[end] beyond that end
-            rx = x - (min(x, wx[0]) if k < 0 else max(x, wx[last + 1]))
-            ry = y - (wy[0] if k < 0 else wy[last + 1])
-        else:
-            rx, ry = _segment_offset(wx[k], wy[k], wx[k + 1], wy[k + 1], x, y)
+    (x, y); on the wall, the segment's lower normal). The three candidates (segments
+    ``m - 1, m, m + 1``) are compared by squared distance, in that order, the first of
+    equal ones kept; one square root and one normalisation for the nearest.
+
+    A neighbour is skipped when it surely loses: every point of segment ``m + 1`` lies
+    at ``x >= wx[m + 1]``, so its squared distance is at least ``(wx[m + 1] - x)^2``;
+    when that exceeds segment ``m``'s (with margins far above round-off: 1e-10 of the
+    coordinate in x, 1e-12 relative in the square) the comparison cannot pick it.
+    Likewise ``m - 1`` with ``x - wx[m]``. The same result as comparing all three, two
+    divisions fewer for a sphere away from the segment's ends."""
+    rxm, rym = _candidate(wx, wy, m, last, x, y)
+    r2m = rxm * rxm + rym * rym
+    tol = 1e-10 * abs(x) + 1e-300
+    lim = r2m * (1.0 + 1e-12)
+    best, bx, by, bk = r2m, rxm, rym, m
+    gap = x - wx[m] - tol  # m <= last always: wx[m] is a vertex
+    if not (gap > 0.0 and gap * gap > lim):
+        rx, ry = _candidate(wx, wy, m - 1, last, x, y)
+        r2 = rx * rx + ry * ry
+        if not (r2m < r2):  # segment m wins only if strictly nearer (it came second)
+            best, bx, by, bk = r2, rx, ry, m - 1
+    gap = wx[m + 1] - x - tol
+    if not (gap > 0.0 and gap * gap > lim):
+        rx, ry = _candidate(wx, wy, m + 1, last, x, y)
         r2 = rx * rx + ry * ry
         if r2 < best:
-            best, bx, by, bk = r2, rx, ry, k
+            best, bx, by, bk = r2, rx, ry, m + 1
     dist = math.sqrt(best)
     if dist > 0.0:
         bx /= dist
