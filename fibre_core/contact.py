@@ -227,10 +227,16 @@ def fit_inside(walls: Walls, centres, directions, nseg, diameter: float, clearan
 
 @njit(cache=True, error_model="numpy")
 def _segment(wx, x, guess):
-    """Index m with wx[m] <= x < wx[m+1], clamped to [0, len - 2]; tries ``guess`` first."""
+    """Index m with wx[m] <= x < wx[m+1], clamped to [0, len - 2]; tries ``guess`` and its
+    neighbours first."""
     last = wx.shape[0] - 2
     if 0 <= guess <= last and wx[guess] <= x < wx[guess + 1]:
         return guess
+    # then its neighbours (the same index as the search: the intervals are disjoint)
+    if 0 <= guess < last and wx[guess + 1] <= x < wx[guess + 2]:
+        return guess + 1
+    if 1 <= guess <= last and wx[guess - 1] <= x < wx[guess]:
+        return guess - 1
     if x <= wx[0]:
         return 0
     if x >= wx[last + 1]:

@@ -227,6 +227,7 @@ def rigid_step(
     ctan = np.zeros(nmax)
     with_walls = walls.shape[1] >= 2
     k_c, reach, mu_f, v_reg = cp[0], cp[1], cp[2], cp[3]
+    cseg = 0
     for f in range(centre.shape[0]):
         o = offset[f]
         if o < 0:
@@ -272,7 +273,9 @@ def rigid_step(
             # ---- contact: only fibres within reach of a wall
             near = False
             if with_walls:
-                dc, _, _, _ = wall_distance(walls, centre[f, 0], centre[f, 1], 0)
+                # the wall segment of the last fibre's centre as the guess (fibres are
+                # released in rows: the same segment or the next, found without a search)
+                dc, _, _, cseg = wall_distance(walls, centre[f, 0], centre[f, 1], cseg)
                 speed = math.sqrt(vel[f, 0] ** 2 + vel[f, 1] ** 2)
                 spin = math.sqrt(wx * wx + wy * wy + wz * wz)
                 half = 0.5 * (n - 1) * d
