@@ -4,7 +4,9 @@ Prints the wall and CPU time of the tracking and, from a second (profiled) run, 
 into sphere centres + interpolation of U and grad U, the compiled kernels (forces,
 constraints, wall contact, update), turbulent dispersion and Python; with
 ``--compare-contact`` the same population with the former rejection at the wall, on the
-same compiled path in the same run (the CPU-time ratio is the cost of the contact model).
+same compiled path in the same run (the ratio of the tracking times is the cost of the
+contact model: the fastest of ``--repeat`` alternated runs of each, since the noise of a
+shared machine only ever adds time; the ratio of each pair is printed too).
 Needs a solved case: runs/headbox/flow (``make flow``).
 
     python benchmarks/headbox_fibres.py [--runs runs] [--case cases/headbox.toml] [--json]
@@ -37,6 +39,13 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument(
         "--compare-contact", action="store_true", help="also time the former wall rejection"
+    )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="with --compare-contact: pairs of runs (contact, rejection) alternated; the "
+        "ratio of the fastest of each (the machine's noise only ever adds time)",
     )
     args = ap.parse_args()
     case = load_case(args.case)
@@ -101,6 +110,16 @@ def main() -> None:
     print(f"  {out['segment_steps_per_s']:.3e} segment-steps/s; field load {t_load:.1f} s")
     if args.compare_contact:
         _, s0, res0, cpu0 = timed(wall_contact=False)
+        pairs = [(s["wall_time_s"], s0["wall_time_s"])]
+        for _ in range(args.repeat - 1):  # alternated, so that drifts of the machine hit both
+            _, sc, _, _ = timed()
+            _, sr, _, _ = timed(wall_contact=False)
+            pairs.append((sc["wall_time_s"], sr["wall_time_s"]))
+            if sc["wall_time_s"] < s["wall_time_s"]:
+                s = {**s, "wall_time_s": sc["wall_time_s"]}
+            if sr["wall_time_s"] < s0["wall_time_s"]:
+                s0 = {**s0, "wall_time_s": sr["wall_time_s"]}
+        out["pair_ratios"] = [c / r for c, r in pairs]
         out["wall_time_rejection_s"] = s0["wall_time_s"]
         out["cpu_time_rejection_s"] = cpu0
         out["steps_rejection"] = s0["steps"]
@@ -115,6 +134,10 @@ def main() -> None:
             f"({s0['n_wall_contact']} stopped at a wall); with contact {s['wall_time_s']:.1f} s: "
             f"ratio {out['contact_cost_ratio']:.2f}, {out['segment_steps_ratio']:.2f}x the "
             f"sphere updates, {per:.2f}x the cost per sphere update"
+        )
+        print(
+            f"  fastest of {len(pairs)} alternated runs each; the ratios of the pairs: "
+            + ", ".join(f"{r:.2f}" for r in out["pair_ratios"])
         )
     if args.json:
         print(json.dumps(out))
