@@ -70,6 +70,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .dual_grid_kernels import interval
+
 #: Coulomb friction coefficient of wet kraft fibres: 0.6-0.8 measured on single wet
 #: fibres (Andersson, Nordstrand & Rasmuson 2000, J. Pulp Pap. Sci. 26(2), 67-71);
 #: the lower end, for a smooth wall. Carry [0, 0.8] as the uncertainty.
@@ -225,32 +227,6 @@ def fit_inside(walls: Walls, centres, directions, nseg, diameter: float, clearan
     return c
 
 
-@njit(cache=True, error_model="numpy")
-def _segment(wx, x, guess):
-    """Index m with wx[m] <= x < wx[m+1], clamped to [0, len - 2]; tries ``guess`` and its
-    neighbours first."""
-    last = wx.shape[0] - 2
-    if 0 <= guess <= last and wx[guess] <= x < wx[guess + 1]:
-        return guess
-    # then its neighbours (the same index as the search: the intervals are disjoint)
-    if 0 <= guess < last and wx[guess + 1] <= x < wx[guess + 2]:
-        return guess + 1
-    if 1 <= guess <= last and wx[guess - 1] <= x < wx[guess]:
-        return guess - 1
-    if x <= wx[0]:
-        return 0
-    if x >= wx[last + 1]:
-        return last
-    lo, hi = 0, last + 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if wx[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _segment_offset(x0, y0, x1, y1, x, y):
     """Offset ``(rx, ry)`` of (x, y) from its nearest point on the segment (x0, y0)-(x1, y1)."""
@@ -331,7 +307,7 @@ def wall_distance(walls, x, y, guess):
     """
     wx = walls[0]
     wy = walls[1]
-    m = _segment(wx, x, guess)
+    m = interval(wx, x, guess)
     last = wx.shape[0] - 2
     xc = min(max(x, wx[0]), wx[last + 1])
     yw = wy[m] + (xc - wx[m]) * (wy[m + 1] - wy[m]) / (wx[m + 1] - wx[m])
@@ -375,8 +351,8 @@ def surely_clear(walls, pos, f, n, vel, dt, reach):
         y_abs = max(y_abs, abs(pos[f, i, 1]))
         v2 = max(v2, vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
     need = (reach + dt * math.sqrt(v2)) * (1.0 + 1e-9)
-    lo = _segment(wx, x_lo - need, -1)
-    hi = _segment(wx, x_hi + need, lo)
+    lo = interval(wx, x_lo - need, -1)
+    hi = interval(wx, x_hi + need, lo)
     y_low = wy[lo]
     for k in range(lo + 1, hi + 2):
         y_low = min(y_low, wy[k])

@@ -29,10 +29,10 @@ import math
 from numba import njit
 
 from .contact import wall_distance
+from .dual_grid_kernels import _velocity_kernel, inside_channel
 from .fibres import ACTIVE, REACHED, WALL_CONTACT
 from .flexible import flexible_step
 from .flow_form import FLOW_CONTRACTION, FLOW_FIELD, FLOW_LINEAR
-from .interpolate import _velocity_kernel, inside_channel
 from .kernels import rigid_step
 from .turbulence_kernels import (
     add_rigid_fluctuation,
