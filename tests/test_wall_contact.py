@@ -59,6 +59,54 @@ def test_wall_distance_and_normals_of_the_contraction():
     assert dist[0] == pytest.approx(1e-5, rel=1e-9)
 
 
+def _polyline_brute_force(wx, wy, x, y):
+    """Distance of (x, |y|) to every segment of the top wall and its flat continuations."""
+    ya = np.abs(y)
+    best = np.full(x.shape, np.inf)
+    for k in range(wx.size - 1):
+        dx, dy = wx[k + 1] - wx[k], wy[k + 1] - wy[k]
+        t = np.clip(((x - wx[k]) * dx + (ya - wy[k]) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        best = np.minimum(best, np.hypot(x - wx[k] - t * dx, ya - wy[k] - t * dy))
+    best = np.minimum(best, np.hypot(x - np.minimum(x, wx[0]), ya - wy[0]))
+    best = np.minimum(best, np.hypot(x - np.maximum(x, wx[-1]), ya - wy[-1]))
+    return best
+
+
+@pytest.mark.parametrize(
+    "wx, wy, x_range, depth_max",
+    [
+        # gentle convex and concave kinks (as a contraction's walls), points near the wall
+        ([-0.01, 0.0, 0.01, 0.013, 0.03, 0.05], [0.01, 0.01, 0.008, 0.0085, 0.006, 0.006],
+         (-0.015, 0.055), 1e-3),
+        # a steep step: deep points under the flat part are nearer the step (a neighbour)
+        ([-0.01, 0.0, 0.004, 0.005, 0.02], [0.01, 0.01, 0.01, 0.002, 0.002], (0.0, 0.005),
+         8e-3),
+    ],
+)  # fmt: skip
+def test_wall_distance_against_every_segment(wx, wy, x_range, depth_max):
+    """The distance measured on the three segments near a point (neighbours skipped when
+    they provably lose) equals the smallest over all segments: at kinks and a steep step,
+    on the vertices and a hair off them, inside and outside."""
+    wx, wy = np.array(wx), np.array(wy)
+    walls = Walls(tuple(wx), tuple(wy))
+    rng = np.random.default_rng(3)
+    n = 20000
+    x = rng.uniform(*x_range, n)
+    at = rng.random(n) < 0.4  # on a vertex, or within 1e-12 .. 1e-4 m of one
+    off = rng.choice([0.0, 1e-12, -1e-12, 1e-7, -1e-7, 1e-4, -1e-4], n)
+    x[at] = np.clip(wx[rng.integers(0, wx.size, n)] + off, *x_range)[at]
+    yw = np.interp(x, wx, wy)
+    depth = rng.choice([0.0, 1e-9, 1e-6, 1e-4, depth_max, -1e-5], n) * rng.random(n)
+    y = np.maximum(yw - depth, 1e-6) * rng.choice([1.0, -1.0], n)
+    pts = np.stack([x, y, np.zeros(n)], axis=1)
+    dist, nrm = walls.gap(pts)
+    ref = _polyline_brute_force(wx, wy, x, y)
+    np.testing.assert_allclose(np.abs(dist), ref, rtol=1e-9, atol=1e-15)
+    clear = np.abs(np.abs(y) - yw) > 1e-15  # the sign: inside or not (off the wall line)
+    assert np.all((dist[clear] > 0) == (np.abs(y[clear]) < yw[clear]))
+    np.testing.assert_allclose(np.hypot(nrm[:, 0], nrm[:, 1]), 1.0, rtol=1e-12)
+
+
 def test_release_fits_inside_at_its_angle():
     fl = ContractionFlow(0.085, 0.0135, 0.7, 0.024, 0.12)
     half = 0.5 * float(fl.height(0.4))
