@@ -296,7 +296,7 @@ def _polyline_distance(wx, wy, m, last, x, y, inside):
     return dist, bx, by
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def wall_distance(walls, x, y, guess):
     """Distance ``D`` (m, > 0 inside) of (x, y) to the nearest wall, the inward unit
     normal ``(nx, ny)`` there and the segment index (the next ``guess``).

@@ -181,8 +181,8 @@ def _directions(status, rid, fid, r_dir, nseg_r, f_pos, f_dir, nseg_f, d, dirs):
 
 @njit(cache=True, error_model="numpy")
 def advance_block(
-    stage, k_steps, t, dt, x_end, precomputed, contact_on, reject, rej_walls,
-    status, t_stop, touches, wall_time, gap_min, in_contact, rid, fid,
+    stage, k_steps, t, dt, x_end, precomputed, contact_on, rigid_on, flexible_on, reject,
+    rej_walls, status, t_stop, touches, wall_time, gap_min, in_contact, rid, fid,
     r_centre, r_dir, r_vel, r_omega, nseg_r, off_r,
     f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, props,
     kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint,
@@ -205,6 +205,11 @@ def advance_block(
         evaluated in Python after ``STAGE_POINTS``; then ``k_steps`` must be 1).
     x_end : float
         A fibre whose centre passes it stops ``REACHED`` (``inf``: never).
+    rigid_on, flexible_on : True or None
+        Whether the population has rigid (flexible) fibres. ``None`` is a compile-time
+        switch: numba prunes the branch that tests it, so a population of one kind
+        compiles (and caches) only its own kernel (the flexible step alone takes most of
+        the ~1 min cold compile).
     status, t_stop, touches, wall_time, gap_min, in_contact : (nf,) arrays
         Per fibre of the population (``FibreState``), updated in place.
     rid, fid : (n_rigid,), (n_flexible,) int arrays
@@ -271,11 +276,11 @@ def advance_block(
                 add_rigid_fluctuation_3d(points, rid, off_r, nseg_r, uc, w_fl, u, grad)
                 add_rigid_fluctuation_3d(points, fid, off_f, nseg_f, uc, w_fl, u, grad)
         # 4. forces, constraints with wall contact, and update (all fibres)
-        if rid.shape[0]:
+        if rigid_on is not None and rid.shape[0]:
             rigid_step(r_centre, r_dir, r_vel, r_omega, nseg_r, off_r, u, grad, d, mu, nu,
                        mass, inertia, dt, walls, cp, touch_r, gap_r, mem_r,
                        memok_r)  # fmt: skip
-        if fid.shape[0]:
+        if flexible_on is not None and fid.shape[0]:
             flexible_step(f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, u, grad, d,
                           mu, nu, mass, inertia, dt, defect, walls, cp, touch_f, gap_f,
                           nsub_f, fric_f)  # fmt: skip

@@ -261,9 +261,14 @@ def simulate(
     x_stop = math.inf if x_end is None else float(x_end)
     step = 0
 
+    # compile-time switches (None prunes the kernel of a kind the population lacks)
+    rigid_on = True if rid.size else None
+    flexible_on = True if fid.size else None
+
     def block(stage, k, precomputed):
         advance_block(
-            stage, k, t, dt, x_stop, precomputed, contact is not None, reject, rej_walls,
+            stage, k, t, dt, x_stop, precomputed, contact is not None, rigid_on, flexible_on,
+            reject, rej_walls,
             state.status, state.t_stop, state.wall_touches, state.wall_time,
             state.wall_gap_min, in_contact, rid, fid,
             state.r_centre, state.r_dir, state.r_vel, state.r_omega, nseg_r, off_r,

@@ -41,7 +41,7 @@ from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction, wall_distance
 from .rigid_forces import add_contact_rows, sphere_sums
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _solve_inplace(a, b, n, k):
     """Solve ``a[:n, :n] x = b[:n, :k]`` by LU with partial pivoting; ``b`` gets ``x``.
 

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -32,3 +34,21 @@ def test_editing_any_module_of_the_package_changes_the_kernel_cache(tmp_path):
     drag = tree / "fibre_core" / "drag.py"
     drag.write_text(drag.read_text().replace("[0.1, 0.0, 24.0, 0.0]", "[0.1, 0.0, 24.5, 0.0]"))
     assert _cache_dir(tree) != before
+
+
+def test_a_population_of_one_kind_compiles_only_its_own_kernel():
+    # the fused step takes None for an absent kind, which numba prunes at compile time:
+    # a rigid population never compiles the flexible step (most of the cold compile)
+    from numba import types
+
+    from fibre_core import FibreProperties, release, simulate
+    from fibre_core.flows import simple_shear
+    from fibre_core.fused_step import advance_block
+
+    props = FibreProperties(25e-6, 1500.0, 1e-6, 1000.0)
+    for kind in ("rigid", 2.6e-14):
+        st = release(props, np.zeros((1, 3)), 0.3, 8 * props.diameter, kind)
+        simulate(st, simple_shear(10.0), dt=1e-5, t_end=1e-4)
+    switches = {tuple(sig[7:9]) for sig in advance_block.signatures}
+    assert (types.boolean, types.none) in switches  # rigid only
+    assert (types.none, types.boolean) in switches  # flexible only
