@@ -79,6 +79,7 @@ BENCH_FLOW = $(RUNS)/$(shell $(VPY) -c 'import sys; from pipeline.config import 
 bench: setup openfoam
 	@echo "==> bench: needs the flow of $(CASE) in $(BENCH_FLOW) (solved now if missing or stale)"
 	$(VPY) -m pipeline --runs $(RUNS) flow --case $(CASE) $(NPARG) --quiet
+	$(VPY) benchmarks/compile_time.py
 	$(VPY) benchmarks/fibre_step.py
 	$(VPY) benchmarks/fibre_3d.py
 	$(VPY) benchmarks/interpolation.py --case-dir $(BENCH_FLOW)/case

@@ -303,7 +303,9 @@ def wall_distance(walls, x, y, guess):
 
     The distance to the polyline of the wall on the point's side (the segment under the
     point and its two neighbours); beyond the ends the walls continue flat (``y_w`` constant).
-    Inside means ``|y| < y_w(x)``. ``walls (2, m)``.
+    Inside means ``|y| < y_w(x)``. ``walls (2, m)``. A caller's first ``guess`` is an
+    ``np.int64``, not a literal ``0``: numba would compile a second, literal-typed copy
+    of this function (and :func:`~fibre_core.dual_grid_kernels.interval`) for it.
     """
     wx = walls[0]
     wy = walls[1]
@@ -361,7 +363,7 @@ def surely_clear(walls, pos, f, n, vel, dt, reach):
 
 @njit(cache=True, error_model="numpy")
 def _gap_kernel(points, walls, dist, normal):
-    g = 0
+    g = np.int64(0)  # not a literal 0 (see wall_distance)
     for k in range(points.shape[0]):
         dist[k], normal[k, 0], normal[k, 1], g = wall_distance(walls, points[k, 0], points[k, 1], g)
         normal[k, 2] = 0.0

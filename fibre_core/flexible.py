@@ -148,7 +148,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     # the per-sphere distances only serve a chain within reach: skipped when the exact
     # conservative bound of contact.surely_clear says none can be (the same decision)
     if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
-        seg = 0
+        seg = np.int64(0)  # not a literal 0 (see contact.wall_distance)
         for i in range(n):
             dist[i], nrm[i, 0], nrm[i, 1], seg = wall_distance(
                 walls, pos[f, i, 0], pos[f, i, 1], seg
@@ -249,7 +249,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             pos[f, i, c] = shift + acc
     low = 1e300
     if near:
-        seg = 0
+        seg = np.int64(0)  # not a literal 0 (see contact.wall_distance)
         for i in range(n):
             di, _, _, seg = wall_distance(walls, pos[f, i, 0], pos[f, i, 1], seg)
             low = min(low, di - h)

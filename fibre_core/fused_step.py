@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .contact import wall_distance
@@ -91,7 +92,7 @@ REJECT_NONE, REJECT_HEIGHT, REJECT_WALLS = 0, 1, 2
 @njit(cache=True, inline="always", error_model="numpy")
 def _outside(mode, xn, hn, rej_walls, points, o, n, radius):
     """Whether a sphere ``o .. o + n`` of ``points`` is outside the fluid."""
-    m = 0
+    m = np.int64(0)  # not a literal 0: that would compile a literal-typed copy of the callees
     for i in range(n):
         x, y = points[o + i, 0], points[o + i, 1]
         if mode == REJECT_HEIGHT:

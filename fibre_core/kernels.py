@@ -227,7 +227,7 @@ def rigid_step(
     ctan = np.zeros(nmax)
     with_walls = walls.shape[1] >= 2
     k_c, reach, mu_f, v_reg = cp[0], cp[1], cp[2], cp[3]
-    cseg = 0
+    cseg = np.int64(0)  # not a literal 0 (see contact.wall_distance)
     for f in range(centre.shape[0]):
         o = offset[f]
         if o < 0:
@@ -299,7 +299,7 @@ def rigid_step(
                     rhs0[r, 0] = rhs[r, 0]
                     for c in range(6):
                         mat0[r, c] = mat[r, c]
-                seg = 0
+                seg = np.int64(0)
                 for i in range(n):
                     if mem_ok[f]:  # measured at the end of the last step, where it is
                         dist[i], nrm[i, 0], nrm[i, 1] = mem[f, i, 1], mem[f, i, 2], mem[f, i, 3]
@@ -362,7 +362,7 @@ def rigid_step(
             worst = 1e300
             mem_ok[f] = 1 if near else 0
             if near:
-                seg = 0
+                seg = np.int64(0)
                 for i in range(n):
                     s = (i - 0.5 * (n - 1)) * d
                     di, nx, ny, seg = wall_distance(
