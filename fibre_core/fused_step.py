@@ -224,7 +224,7 @@ def advance_block(
         0: no dispersion; 1: planar; 2: 3D. ``normals (k, nf, c)`` the standard normals
         of each step; ``a_t``, ``a_r``, ``sig`` the OU decay factors and rotation
         amplitude; ``xi_t``, ``xi_r (nf, 1 | 3)``, ``chol``, ``drift``, ``uc``, ``w_fl
-        (nf, 1 | 3)`` the fluctuation state (:class:`fibre_core.turbulence.Dispersion`);
+        (nf, 1 | 3)`` the fluctuation state (:class:`fibre_core.dispersion.Dispersion`);
         ``dirs (nf, 3)`` scratch.
     points, u, grad : (>= n_spheres, 3), (., 3), (., 3, 3) buffers.
     out : (7,) array

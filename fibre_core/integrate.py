@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +38,7 @@ from .fused_step import (
     advance_block,
 )
 from .progress import ProgressReport
+from .results import History, Result
 
 
 class InstabilityError(RuntimeError):
@@ -54,79 +54,6 @@ NO_DISPERSION = (
     np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((1, 2, 2)), np.zeros((1, 2)), np.zeros((1, 2)),
     np.zeros((1, 1)),
 )  # fmt: skip
-
-
-@dataclass
-class History:
-    """Recorded snapshots: ``times (nr,)`` s, ``positions (nr, nf, n_max, 3)`` m,
-    ``centres (nr, nf, 3)`` m, ``end_to_end (nr, nf, 3)`` m, ``status (nr, nf)``."""
-
-    times: list = field(default_factory=list)
-    positions: list = field(default_factory=list)
-    centres: list = field(default_factory=list)
-    end_to_end: list = field(default_factory=list)
-    status: list = field(default_factory=list)
-
-    def add(self, t: float, state: FibreState) -> None:
-        self.times.append(t)
-        self.positions.append(state.positions())
-        self.centres.append(state.centres())
-        self.end_to_end.append(state.end_to_end())
-        self.status.append(state.status.copy())
-
-    def arrays(self) -> dict:
-        return {k: np.asarray(v) for k, v in self.__dict__.items()}
-
-
-@dataclass
-class Result:
-    state: FibreState
-    history: History
-    time: float
-    steps: int
-    max_joint_gap: float  # m, largest over the run, of the state after each step
-    max_joint_defect: float  # m, largest joint drift within one step, before correction
-    wall_time_s: float
-    flow_time_s: float  # s, flow evaluation (interpolation) at the sphere centres
-    step_time_s: float  # s, the compiled fibre kernels
-    wall_check_time_s: float  # s, the wall-contact test
-    dispersion_time_s: float = 0.0  # s, turbulent fluctuations (sampling R, epsilon; OU)
-    segment_steps: int = 0  # sphere updates done (sum over steps of active spheres)
-    contact: ContactModel | None = None
-    stalled_at_time_limit: int = 0  # fibres still short of x_end at t_end (with stall_time)
-
-    def summary(self) -> dict:
-        d = self.state.props.diameter
-        st = self.state
-        gap = float(st.wall_gap_min.min()) if st.n_fibres else math.inf
-        wall = {
-            "wall_contact_model": self.contact is not None,
-            "n_stalled": int((st.status == STALLED).sum()),
-            "n_stalled_at_time_limit": self.stalled_at_time_limit,
-            "fibres_touching_wall": int((st.wall_touches > 0).sum()),
-            "wall_touches": int(st.wall_touches.sum()),
-            "min_wall_gap_m": gap if math.isfinite(gap) else None,
-            "min_wall_gap_over_d": gap / d if math.isfinite(gap) else None,
-        }
-        if self.contact is not None:
-            wall.update(
-                wall_friction=self.contact.friction,
-                contact_stiffness_n_per_m=self.contact.stiffness,
-                contact_tolerance_over_d=self.contact.tolerance,
-            )
-        return {
-            **wall,
-            "time_s": self.time,
-            "steps": self.steps,
-            "max_joint_gap_m": self.max_joint_gap,
-            "max_joint_gap_over_d": self.max_joint_gap / d,
-            "max_joint_defect_over_d": self.max_joint_defect / d,
-            "wall_time_s": self.wall_time_s,
-            "flow_time_s": self.flow_time_s,
-            "step_time_s": self.step_time_s,
-            "wall_check_time_s": self.wall_check_time_s,
-            "dispersion_time_s": self.dispersion_time_s,
-        }
 
 
 def _safe_dt(dt: float, grad: np.ndarray, omega_max: float) -> float:
@@ -179,7 +106,7 @@ def simulate(
     check_walls : bool
         Without ``contact``: stop a fibre with ``WALL_CONTACT`` when one of its spheres
         leaves the fluid (the former rejection).
-    dispersion : fibre_core.turbulence.Dispersion, optional
+    dispersion : fibre_core.dispersion.Dispersion, optional
         Turbulent fluctuations added to the mean flow seen by each fibre; the flow must
         then also provide ``turbulence(points)``.
     contact : ContactModel, optional

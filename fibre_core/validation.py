@@ -313,8 +313,9 @@ def dispersion_benchmark(
     s at the same ``D_r``; no translation noise). The sampling standard error of
     ``<cos 2 alpha>`` is that of the realisation means (the release grid is stratified).
     """
+    from .dispersion import Dispersion
     from .fokker_planck import plug_flow_contraction
-    from .turbulence import Dispersion, DispersionModel
+    from .turbulence import DispersionModel
 
     g = PLUG_GEOMETRY
     flow = PlugFlowContraction(**g, flow_rate=PLUG_FLOW_RATE)

@@ -30,6 +30,7 @@ import numpy as np
 
 from fibre_core import FibreProperties, release, simulate
 from fibre_core.contact import ContactModel
+from fibre_core.dispersion import Dispersion
 from fibre_core.fibres import ACTIVE, REACHED, STATUS_NAMES, WALL_CONTACT
 from fibre_core.integrate import joint_angles
 from fibre_core.orientation import (
@@ -40,7 +41,7 @@ from fibre_core.orientation import (
     in_plane_angle,
     order_parameter,
 )
-from fibre_core.turbulence import Dispersion, DispersionModel
+from fibre_core.turbulence import DispersionModel
 from geometry.contraction import Contraction
 
 from . import fibres_3d

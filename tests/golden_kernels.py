@@ -34,9 +34,10 @@ if str(ROOT) not in sys.path:
 
 from fibre_core import ContractionFlow, FibreProperties, LinearFlow, release, simulate  # noqa: E402
 from fibre_core.contact import ContactModel, Walls  # noqa: E402
+from fibre_core.dispersion import Dispersion, HomogeneousTurbulence  # noqa: E402
 from fibre_core.interpolate import StructuredFieldFlow, build_dual_grid  # noqa: E402
 from fibre_core.orientation3d import half_sphere_design  # noqa: E402
-from fibre_core.turbulence import Dispersion, DispersionModel, HomogeneousTurbulence  # noqa: E402
+from fibre_core.turbulence import DispersionModel  # noqa: E402
 
 GOLDEN = ROOT / "tests" / "data" / "golden_kernels.npz"
 PROPS = FibreProperties()

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from fibre_core.dispersion import HomogeneousTurbulence
 from fibre_core.flows import ContractionFlow
-from fibre_core.turbulence import HomogeneousTurbulence, rotary_diffusivity
+from fibre_core.turbulence import rotary_diffusivity
 from pipeline import peclet
 from pipeline.cli import main
 from pipeline.config import ConfigError, load_case

@@ -5,11 +5,10 @@ import pytest
 from scipy.special import i0, i1
 
 from fibre_core import FibreProperties, planar_extension, release, simulate, uniform_flow
+from fibre_core.dispersion import Dispersion, HomogeneousTurbulence
 from fibre_core.theory import shape_factor
 from fibre_core.turbulence import (
-    Dispersion,
     DispersionModel,
-    HomogeneousTurbulence,
     lagrangian_time,
     rotary_diffusivity,
     rotation_factor,

@@ -1,0 +1,165 @@
+"""Per-fibre turbulent fluctuation state of a population: the Ornstein-Uhlenbeck
+processes of :mod:`fibre_core.turbulence` (whose docstring states the model, its
+constants and their sources), refreshed from the flow's Reynolds stresses and
+dissipation, and advanced in the compiled step (:mod:`fibre_core.turbulence_kernels`).
+Also a mean flow with homogeneous turbulence, for tests and studies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .turbulence import (
+    EPS_FLOOR,
+    K_FLOOR,
+    DispersionModel,
+    inplane_cholesky,
+    lagrangian_time,
+    reynolds_cholesky_3d,
+    rotation_factor,
+    rotation_time,
+    transverse_structure,
+    well_mixed_drift,
+)
+
+
+class Dispersion:
+    """Per-fibre fluctuation state of a population; orchestrates the pure functions.
+
+    ``turbulence(points) -> (R (n, 6) in OpenFOAM order xx xy xz yy yz zz (m^2/s^2),
+    epsilon (n,) (m^2/s^3), dR/dx (n, 6, 2) (m/s^2))`` is asked of the flow at the fibre
+    centres every ``refresh_every`` steps (the statistics change over millimetres, a fibre moves
+    ``refresh_every * dt * |U|``); the OU processes advance every step. A prescribed rotary
+    diffusivity without translation never asks the flow.
+    """
+
+    def __init__(
+        self, model: DispersionModel, lengths, n_segments, viscosity: float, refresh_every=8
+    ):
+        self.model = model
+        self.rng = np.random.default_rng(model.seed)
+        self.lengths = np.asarray(lengths, dtype=float)
+        nf = self.lengths.size
+        seg = np.asarray(n_segments, dtype=np.int64)
+        kap = {int(n): float(rotation_factor(n)[0]) for n in np.unique(seg)}
+        self.kappa = np.array([kap[int(n)] for n in seg])
+        self.nu = float(viscosity)
+        self.refresh_every = int(refresh_every)
+        nd = 3 if model.three_d else 2
+        # start in the stationary state: unit-variance normals
+        self.xi_t = self.rng.standard_normal((nf, nd))
+        if model.three_d:
+            self.xi_r = self.rng.standard_normal((nf, 3))
+            self.omega = np.zeros((nf, 3))
+        else:
+            self.xi_r = self.rng.standard_normal(nf)
+            self.omega = np.zeros(nf)
+        self.uc = np.zeros((nf, nd))
+        self.chol = np.zeros((nf, nd, nd))
+        self.drift = np.zeros((nf, nd))
+        self.sig_w = np.zeros(nf)
+        self.t_l = np.ones(nf)
+        self.tau = np.ones(nf)
+        if model.prescribed:
+            d_r = float(model.rotary_diffusivity) if model.rotation else 0.0
+            self.tau[:] = model.correlation_time or 1.0
+            self.sig_w[:] = math.sqrt(d_r / self.tau[0])
+        self._d_r = self.sig_w**2 * self.tau  # white-noise diffusivity of each fibre
+        self._steps = 0
+
+    def refresh(self, flow, centres: np.ndarray, active: np.ndarray) -> None:
+        """Turbulence statistics at the centres ``(nf, 3)`` of the active fibres."""
+        idx = np.flatnonzero(active)
+        m = self.model
+        if idx.size == 0 or (m.prescribed and not m.translation):
+            return
+        r, eps, dr = flow.turbulence(centres[idx])
+        eps = np.maximum(np.ravel(eps), EPS_FLOOR)
+        k = np.maximum(0.5 * (r[:, 0] + r[:, 3] + r[:, 5]), K_FLOOR)
+        self.t_l[idx] = lagrangian_time(eps, k, m.c_lagrangian)
+        if m.translation:
+            if m.three_d:
+                self.chol[idx] = reynolds_cholesky_3d(r)
+            else:
+                self.chol[idx] = inplane_cholesky(r[:, 0], r[:, 1], r[:, 3])
+        if m.translation and m.drift:
+            self.drift[idx, :2] = well_mixed_drift(r, eps, dr, m.c_lagrangian)
+        if m.prescribed:
+            return
+        length = self.lengths[idx]
+        self.tau[idx] = rotation_time(eps, k, length, m.c_lagrangian)
+        var = m.rotation_scale * self.kappa[idx] * transverse_structure(length, eps, k, self.nu)
+        self.sig_w[idx] = np.sqrt(var / length**2) if m.rotation else 0.0
+        self._d_r[idx] = self.sig_w[idx] ** 2 * self.tau[idx]
+
+    def prepare_block(self, flow, state, active: np.ndarray, dt: float, k_max: int):
+        """The inputs of up to ``k_max`` steps ``dt`` (s) of the OU processes, advanced in
+        :func:`fibre_core.fused_step.advance_block`: ``(k, normals (k, nf, c), a_t, a_r,
+        sig)``. The statistics are refreshed first when due (every ``refresh_every``
+        steps, at the centres of the ``active`` fibres); a block never spans a refresh.
+        ``normals`` are the draws of ``k`` single steps in order (one stream)."""
+        if self._steps % self.refresh_every == 0:
+            self.refresh(flow, state.centres(), active)
+        k = min(int(k_max), self.refresh_every - self._steps % self.refresh_every)
+        self._steps += k
+        m = self.model
+        nf = self.lengths.size
+        a_t = np.exp(-dt / self.t_l)
+        if m.white:
+            a_r = np.zeros(nf)
+            sig = np.sqrt(2.0 * self._d_r / dt)
+        else:
+            a_r = np.exp(-dt / self.tau)
+            sig = self.sig_w
+        normals = self.rng.standard_normal((k, nf, 5 if m.three_d else 3))
+        return k, normals, a_t, a_r, sig
+
+    def kernel_state(self):
+        """``(mode, xi_t, xi_r (nf, 1 | 3), chol, drift, uc, omega (nf, 1 | 3))``: the
+        fluctuation state as :func:`fibre_core.fused_step.advance_block` takes it (views:
+        updated in place); mode 1 planar, 2 three-dimensional."""
+        nf = self.lengths.size
+        if self.model.three_d:
+            return 2, self.xi_t, self.xi_r, self.chol, self.drift, self.uc, self.omega
+        xi_r, om = self.xi_r.reshape(nf, 1), self.omega.reshape(nf, 1)
+        return 1, self.xi_t, xi_r, self.chol, self.drift, self.uc, om
+
+    def rotary_diffusivities(self) -> np.ndarray:
+        """``D_r = <omega^2> tau`` (rad^2/s, per in-plane component) of each fibre, as last
+        refreshed."""
+        return self._d_r.copy()
+
+
+@dataclass(frozen=True)
+class HomogeneousTurbulence:
+    """A mean flow with homogeneous turbulence statistics, for tests and studies.
+
+    ``stresses (6,)`` in OpenFOAM order (m^2/s^2) and ``epsilon`` (m^2/s^3); everything
+    else (``evaluate``, ``contains``, ``name``) is the wrapped flow's.
+    """
+
+    flow: object
+    stresses: tuple
+    epsilon: float
+
+    @property
+    def name(self) -> str:
+        return getattr(self.flow, "name", type(self.flow).__name__) + "+turbulence"
+
+    def evaluate(self, points):
+        return self.flow.evaluate(points)
+
+    def kernel_form(self):
+        get = getattr(self.flow, "kernel_form", None)
+        return get() if get is not None else None
+
+    def contains(self, points, radius):
+        return self.flow.contains(points, radius)
+
+    def turbulence(self, points):
+        n = np.asarray(points).shape[0]
+        r = np.tile(np.asarray(self.stresses, float), (n, 1))
+        return r, np.full(n, self.epsilon), np.zeros((n, 6, 2))
