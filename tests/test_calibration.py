@@ -4,15 +4,14 @@ import numpy as np
 import pytest
 
 from fibre_core import FibreProperties, release
+from fibre_core.dispersion import Dispersion, HomogeneousTurbulence
 from fibre_core.flows import uniform_flow
 from fibre_core.turbulence import (
     C_LAGRANGIAN,
     C_LAGRANGIAN_RANGE,
     ROTATION_SCALE,
     ROTATION_SCALE_RANGE,
-    Dispersion,
     DispersionModel,
-    HomogeneousTurbulence,
     rotation_time,
     tumbling_rate_kolmogorov,
 )
