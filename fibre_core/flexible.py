@@ -33,7 +33,6 @@ from .chain_sweeps import (
 )
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction
 from .drag import drag_factor
-from .kernels import rotate
 from .walls import surely_clear, wall_distance
 
 
@@ -72,30 +71,13 @@ def _planar(f, o, n, z, vel, omega, u, grad):
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
-                walls, cp, planar_ok, fric, ws):  # fmt: skip
-    """One step ``dt`` of chain ``f`` (flow rows from ``o``) in place: flow -> forces ->
-    constraints and wall contact -> update -> joint closure. ``ws``: scratch arrays.
-
-    Returns ``(near, touched, defect, gap)``: within reach of a wall, pressed on it,
-    largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
-    near).
-    """
-    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree, fac = ws
-    h = 0.5 * d
-    c_t = 3.0 * math.pi * mu * d
-    c_r = math.pi * mu * d**3
-    m_dt = mass / dt
-    a_w = inertia / dt + c_r
-    w_ref = a_w
-    sx = w_ref / h  # X = sx * Xs: scaled joint force
-    with_walls = walls.shape[1] >= 2
-    k_c, reach, mu_f, v_reg = cp[0], cp[1], cp[2], cp[3]
-    touched = False
-    n = nseg[f]
-    kdt = kb[f] * dt
-    # ---- flow -> forces: drag, inertia, torque of each sphere; bending of each joint
+@njit(cache=True, inline="always", error_model="numpy")
+def _forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av, bv, bw,
+            bend, tang):  # fmt: skip
+    """Sphere coefficients of the implicit step: ``av (n,)`` (kg/s: mass / dt + drag),
+    ``bv (n, 3)`` (N), ``bw (n, 3)`` (N m: inertia and the torque of the fluid's rotation);
+    joint bend vectors ``bend (n + 1, 3)`` (rad; ``bend[j + 1]`` joint ``j``) and unit joint
+    tangents ``tang (n + 1, 3)``."""
     for i in range(n):
         sl = 0.0
         for c in range(3):
@@ -127,10 +109,215 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
         tn = math.sqrt(tn)
         for c in range(3):
             tang[j + 1, c] /= tn
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av,
+                   bv, bw, bend, tang):  # fmt: skip
+    """:func:`_forces` of a planar chain (:func:`_planar`): the same quantities without
+    the terms that are exactly zero (the out-of-plane components are set to zero), to
+    round-off (the bend angle as one signed ``atan2``, one division per tangent)."""
+    for i in range(n):
+        s0 = u[o + i, 0] - vel[f, i, 0]
+        s1 = u[o + i, 1] - vel[f, i, 1]
+        cd = c_t * drag_factor(math.sqrt(s0 * s0 + s1 * s1) * d / nu)
+        av[i] = m_dt + cd
+        k = o + i
+        bv[i, 0] = m_dt * vel[f, i, 0] + cd * u[k, 0]
+        bv[i, 1] = m_dt * vel[f, i, 1] + cd * u[k, 1]
+        bv[i, 2] = 0.0
+        bw[i, 0] = 0.0
+        bw[i, 1] = 0.0
+        bw[i, 2] = inertia / dt * omega[f, i, 2] + c_r * (0.5 * (grad[k, 1, 0] - grad[k, 0, 1]))
+    for c in range(3):
+        bend[0, c] = 0.0
+        bend[n, c] = 0.0
+        tang[0, c] = 0.0
+        tang[n, c] = 0.0
+    for j in range(n - 1):
+        z0x, z0y, z1x, z1y = z[f, j, 0], z[f, j, 1], z[f, j + 1, 0], z[f, j + 1, 1]
+        # _bend with z components zero: the signed angle from z_j to z_{j+1} about e_z
+        bend[j + 1, 0] = 0.0
+        bend[j + 1, 1] = 0.0
+        bend[j + 1, 2] = math.atan2(z0x * z1y - z0y * z1x, z0x * z1x + z0y * z1y)
+        t0 = z0x + z1x
+        t1 = z0y + z1y
+        it = 1.0 / math.sqrt(t0 * t0 + t1 * t1)
+        tang[j + 1, 0] = t0 * it
+        tang[j + 1, 1] = t1 * it
+        tang[j + 1, 2] = 0.0
+
+
+#: Reciprocals of the divisors of :func:`fibre_core.kernels.rotate`'s series.
+_R = (1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rodrigues(wx, wy, wz, dt):
+    """Coefficients ``(a, b)`` of :func:`fibre_core.kernels.rotate` for the rotation vector
+    ``w dt``, to round-off (its series multiplied by the reciprocals of its divisors)."""
+    th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
+    if th2 < 1e-4:  # series to round-off (next terms below 1e-16 relative)
+        a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
+        b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
+    else:
+        th = math.sqrt(th2)
+        a = dt * math.sin(th) / th
+        b = dt * dt * (1.0 - math.cos(th)) / th2
+    return a, b
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turn(zx, zy, zz, wx, wy, wz, a, b):
+    """:func:`fibre_core.kernels.rotate` with its coefficients ``(a, b)`` given
+    (:func:`_rodrigues`; for one rotation of many vectors, computed once)."""
+    cx = wy * zz - wz * zy
+    cy = wz * zx - wx * zz
+    cz = wx * zy - wy * zx
+    nx = zx + a * cx + b * (wy * cz - wz * cy)
+    ny = zy + a * cy + b * (wz * cx - wx * cz)
+    nz = zz + a * cz + b * (wx * cy - wy * cx)
+    inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+    return nx * inv, ny * inv, nz * inv
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turn_planar(zx, zy, wz, a, b):
+    """:func:`_turn` of an in-plane ``z`` about the plane's normal (``w = (0, 0, wz)``):
+    the same values without the exactly zero terms."""
+    cx = -(wz * zy)
+    cy = wz * zx
+    nx = zx + a * cx + b * -(wz * cy)
+    ny = zy + a * cy + b * (wz * cx)
+    inv = 1.0 / math.sqrt(nx * nx + ny * ny)
+    return nx * inv, ny * inv
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _update(f, n, pos, z, vel, omega, vnew, y, h, dt, near):
+    """Velocities, then positions and directions of chain ``f``; its joint defect before
+    the closure (m), then the chain rebuilt about its centroid (closes the joints).
+
+    The chain's mean rotation takes a second-order (Adams-Bashforth) correction, a common
+    rotation by dt (mean omega_new - mean omega_old) / 2 that leaves the joint angles
+    alone (the bending modes keep the unconditionally stable first-order step); not
+    within reach of a wall (``near``), where the contact solve holds for omega_new alone.
+    """
+    dwx = dwy = dwz = 0.0
+    if not near:
+        for i in range(n):
+            dwx += y[i, 0] - omega[f, i, 0]
+            dwy += y[i, 1] - omega[f, i, 1]
+            dwz += y[i, 2] - omega[f, i, 2]
+        dwx *= 0.5 / n
+        dwy *= 0.5 / n
+        dwz *= 0.5 / n
+    a2, b2 = _rodrigues(dwx, dwy, dwz, dt)  # the common rotation: once for the chain
+    for i in range(n):
+        for c in range(3):
+            vel[f, i, c] = vnew[i, c]
+            omega[f, i, c] = y[i, c]
+            pos[f, i, c] += dt * vel[f, i, c]
+        a, b = _rodrigues(y[i, 0], y[i, 1], y[i, 2], dt)
+        zx, zy, zz = _turn(z[f, i, 0], z[f, i, 1], z[f, i, 2], y[i, 0], y[i, 1], y[i, 2], a, b)
+        z[f, i, 0], z[f, i, 1], z[f, i, 2] = _turn(zx, zy, zz, dwx, dwy, dwz, a2, b2)
+    worst = 0.0
+    for j in range(n - 1):
+        gp = 0.0
+        for c in range(3):
+            gp += (pos[f, j, c] + h * z[f, j, c] - pos[f, j + 1, c] + h * z[f, j + 1, c]) ** 2
+        worst = max(worst, math.sqrt(gp))
+    for c in range(3):
+        _close(f, n, pos, z, h, c)
+    return worst
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _close(f, n, pos, z, h, c):
+    """Component ``c`` of chain ``f`` rebuilt from its directions about its centroid."""
+    cen = 0.0
+    for i in range(n):
+        cen += pos[f, i, c]
+    cen /= n
+    acc = 0.0
+    tot = 0.0
+    for i in range(n):
+        if i > 0:
+            acc += h * (z[f, i - 1, c] + z[f, i, c])
+        tot += acc
+    shift = cen - tot / n
+    acc = 0.0
+    for i in range(n):
+        if i > 0:
+            acc += h * (z[f, i - 1, c] + z[f, i, c])
+        pos[f, i, c] = shift + acc
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt):
+    """:func:`_update` of a planar chain not within reach of a wall, to round-off: the
+    out-of-plane components stay zero (the heights of the spheres are not rebuilt, where
+    :func:`_update` would only round them), and a segment's two rotations, about the same
+    axis ``e_z``, are one by their summed angle."""
+    dwz = 0.0
+    for i in range(n):
+        dwz += y[i, 2] - omega[f, i, 2]
+    dwz *= 0.5 / n
+    for i in range(n):
+        wz = y[i, 2]
+        vel[f, i, 0] = vnew[i, 0]
+        vel[f, i, 1] = vnew[i, 1]
+        omega[f, i, 2] = wz
+        pos[f, i, 0] += dt * vnew[i, 0]
+        pos[f, i, 1] += dt * vnew[i, 1]
+        # the sphere's rotation and the common one are about the same axis: one rotation
+        a, b = _rodrigues(0.0, 0.0, wz + dwz, dt)
+        z[f, i, 0], z[f, i, 1] = _turn_planar(z[f, i, 0], z[f, i, 1], wz + dwz, a, b)
+    worst = 0.0
+    for j in range(n - 1):
+        g0 = pos[f, j, 0] + h * z[f, j, 0] - pos[f, j + 1, 0] + h * z[f, j + 1, 0]
+        g1 = pos[f, j, 1] + h * z[f, j, 1] - pos[f, j + 1, 1] + h * z[f, j + 1, 1]
+        worst = max(worst, math.sqrt(g0 * g0 + g1 * g1))
+    _close(f, n, pos, z, h, 0)
+    _close(f, n, pos, z, h, 1)
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
+                walls, cp, planar_ok, fric, ws):  # fmt: skip
+    """One step ``dt`` of chain ``f`` (flow rows from ``o``) in place: flow -> forces ->
+    constraints and wall contact -> update -> joint closure. ``ws``: scratch arrays.
+
+    Returns ``(near, touched, defect, gap)``: within reach of a wall, pressed on it,
+    largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
+    near).
+    """
+    av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree, fac = ws
+    h = 0.5 * d
+    c_t = 3.0 * math.pi * mu * d
+    c_r = math.pi * mu * d**3
+    m_dt = mass / dt
+    a_w = inertia / dt + c_r
+    w_ref = a_w
+    sx = w_ref / h  # X = sx * Xs: scaled joint force
+    with_walls = walls.shape[1] >= 2
+    k_c, reach, mu_f, v_reg = cp[0], cp[1], cp[2], cp[3]
+    touched = False
+    n = nseg[f]
+    kdt = kb[f] * dt
+    planar = planar_ok and _planar(f, o, n, z, vel, omega, u, grad)
+    # ---- flow -> forces: drag, inertia, torque of each sphere; bending of each joint
+    if planar:
+        _forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
+                       av, bv, bw, bend, tang)  # fmt: skip
+    else:
+        _forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av, bv,
+                bw, bend, tang)  # fmt: skip
     # ---- constraints: joint forces and angular velocities (block LDL^T, or block
     # Thomas with pivoted LU for stiff chains: chain_ldl.LDL_MAX_STIFFNESS)
     ldl = kdt <= LDL_MAX_STIFFNESS * a_w
-    if planar_ok and _planar(f, o, n, z, vel, omega, u, grad):
+    if planar:
         if ldl:
             ldl_planar(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, fac, y)
         else:
@@ -140,10 +327,13 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     else:
         _sweep_full(n, z[f], tang, bend, av, bv, bw, kb[f], kdt, a_w, w_ref, sx, h, sws, y)
     for i in range(n):
-        for c in range(3):
+        ia = 1.0 / av[i]
+        for c in range(2 if planar else 3):
             xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
             xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
-            vnew[i, c] = (bv[i, c] + xm - xp) / av[i]
+            vnew[i, c] = (bv[i, c] + xm - xp) * ia
+        if planar:
+            vnew[i, 2] = 0.0
     # ---- contact: chains within reach of a wall (semi-smooth Newton, friction)
     near = False
     # the per-sphere distances only serve a chain within reach: skipped when the exact
@@ -203,51 +393,11 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             fric[f, i] = ctan[i] if act[i] else 0.0
             if act[i]:
                 touched = True
-    # ---- update: velocities, then positions and directions. The chain's mean
-    # rotation takes a second-order (Adams-Bashforth) correction, a common rotation
-    # by dt (mean omega_new - mean omega_old) / 2 that leaves the joint angles alone
-    # (the bending modes keep the unconditionally stable first-order step); not within
-    # reach of a wall, where the contact solve holds for omega_new alone
-    dwx = dwy = dwz = 0.0
-    if not near:
-        for i in range(n):
-            dwx += y[i, 0] - omega[f, i, 0]
-            dwy += y[i, 1] - omega[f, i, 1]
-            dwz += y[i, 2] - omega[f, i, 2]
-        dwx *= 0.5 / n
-        dwy *= 0.5 / n
-        dwz *= 0.5 / n
-    for i in range(n):
-        for c in range(3):
-            vel[f, i, c] = vnew[i, c]
-            omega[f, i, c] = y[i, c]
-            pos[f, i, c] += dt * vel[f, i, c]
-        zx, zy, zz = rotate(z[f, i, 0], z[f, i, 1], z[f, i, 2], y[i, 0], y[i, 1], y[i, 2], dt)
-        z[f, i, 0], z[f, i, 1], z[f, i, 2] = rotate(zx, zy, zz, dwx, dwy, dwz, dt)
-    # joint defect, then rebuild the chain about its centroid (closes the joints)
-    worst = 0.0
-    for j in range(n - 1):
-        gp = 0.0
-        for c in range(3):
-            gp += (pos[f, j, c] + h * z[f, j, c] - pos[f, j + 1, c] + h * z[f, j + 1, c]) ** 2
-        worst = max(worst, math.sqrt(gp))
-    for c in range(3):
-        cen = 0.0
-        for i in range(n):
-            cen += pos[f, i, c]
-        cen /= n
-        acc = 0.0
-        tot = 0.0
-        for i in range(n):
-            if i > 0:
-                acc += h * (z[f, i - 1, c] + z[f, i, c])
-            tot += acc
-        shift = cen - tot / n
-        acc = 0.0
-        for i in range(n):
-            if i > 0:
-                acc += h * (z[f, i - 1, c] + z[f, i, c])
-            pos[f, i, c] = shift + acc
+    # ---- update: velocities, positions and directions, joint closure (see _update)
+    if planar and not near:
+        worst = _update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
+    else:
+        worst = _update(f, n, pos, z, vel, omega, vnew, y, h, dt, near)
     low = 1e300
     if near:
         seg = np.int64(0)  # not a literal 0 (see walls.wall_distance)
