@@ -12,8 +12,9 @@
     wall whose segments turn by more than ``MAX_CONTACT_ROTATION`` in one step is
     sub-stepped (that chain only; issues 11 and 15).
 
-The block sweeps are in :mod:`fibre_core.chain_ldl` (block LDL^T) and
-:mod:`fibre_core.chain_sweeps` (block Thomas with pivoted LU: stiff chains).
+The forces and the update of the step are in :mod:`fibre_core.chain_phases`, the block
+sweeps in :mod:`fibre_core.chain_ldl` (block LDL^T) and :mod:`fibre_core.chain_sweeps`
+(block Thomas with pivoted LU: stiff chains).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_planar, ldl_tensor, ldl_workspace
+from .chain_phases import bend_vector, forces, forces_planar, is_planar, update, update_planar
 from .chain_sweeps import (
     _contact_tensors,
     _sweep_full,
@@ -32,255 +34,7 @@ from .chain_sweeps import (
     sweep_workspace,
 )
 from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction
-from .drag import drag_factor
 from .walls import surely_clear, wall_distance
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _bend(z0x, z0y, z0z, z1x, z1y, z1z):
-    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad), and ``theta``."""
-    cx = z0y * z1z - z0z * z1y
-    cy = z0z * z1x - z0x * z1z
-    cz = z0x * z1y - z0y * z1x
-    sn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    cs = z0x * z1x + z0y * z1y + z0z * z1z
-    theta = math.atan2(sn, cs)
-    scale = theta / sn if sn > 1e-300 else 1.0
-    return cx * scale, cy * scale, cz * scale, theta
-
-
-@njit(cache=True, error_model="numpy")
-def _bend_vector(z0, z1, out):
-    """Rotation vector ``theta n`` taking unit ``z0`` to unit ``z1`` (rad) into ``out``;
-    returns ``theta``."""
-    out[0], out[1], out[2], theta = _bend(z0[0], z0[1], z0[2], z1[0], z1[1], z1[2])
-    return theta
-
-
-@njit(cache=True, error_model="numpy")
-def _planar(f, o, n, z, vel, omega, u, grad):
-    """Whether chain ``f`` and the flow at its spheres have no out-of-plane component."""
-    for i in range(n):
-        if z[f, i, 2] != 0.0 or vel[f, i, 2] != 0.0 or omega[f, i, 0] != 0.0:
-            return False
-        if omega[f, i, 1] != 0.0 or u[o + i, 2] != 0.0:
-            return False
-        for c in range(3):
-            if grad[o + i, 2, c] != 0.0 or grad[o + i, c, 2] != 0.0:
-                return False
-    return True
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av, bv, bw,
-            bend, tang):  # fmt: skip
-    """Sphere coefficients of the implicit step: ``av (n,)`` (kg/s: mass / dt + drag),
-    ``bv (n, 3)`` (N), ``bw (n, 3)`` (N m: inertia and the torque of the fluid's rotation);
-    joint bend vectors ``bend (n + 1, 3)`` (rad; ``bend[j + 1]`` joint ``j``) and unit joint
-    tangents ``tang (n + 1, 3)``."""
-    for i in range(n):
-        sl = 0.0
-        for c in range(3):
-            sl += (u[o + i, c] - vel[f, i, c]) ** 2
-        cd = c_t * drag_factor(math.sqrt(sl) * d / nu)
-        av[i] = m_dt + cd
-        k = o + i
-        om0 = 0.5 * (grad[k, 2, 1] - grad[k, 1, 2])
-        om1 = 0.5 * (grad[k, 0, 2] - grad[k, 2, 0])
-        om2 = 0.5 * (grad[k, 1, 0] - grad[k, 0, 1])
-        for c in range(3):
-            bv[i, c] = m_dt * vel[f, i, c] + cd * u[o + i, c]
-        bw[i, 0] = inertia / dt * omega[f, i, 0] + c_r * om0
-        bw[i, 1] = inertia / dt * omega[f, i, 1] + c_r * om1
-        bw[i, 2] = inertia / dt * omega[f, i, 2] + c_r * om2
-    for c in range(3):
-        bend[0, c] = 0.0
-        bend[n, c] = 0.0
-        tang[0, c] = 0.0
-        tang[n, c] = 0.0
-    for j in range(n - 1):
-        bend[j + 1, 0], bend[j + 1, 1], bend[j + 1, 2], _ = _bend(
-            z[f, j, 0], z[f, j, 1], z[f, j, 2], z[f, j + 1, 0], z[f, j + 1, 1], z[f, j + 1, 2]
-        )
-        tn = 0.0
-        for c in range(3):
-            tang[j + 1, c] = z[f, j, c] + z[f, j + 1, c]
-            tn += tang[j + 1, c] ** 2
-        tn = math.sqrt(tn)
-        for c in range(3):
-            tang[j + 1, c] /= tn
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av,
-                   bv, bw, bend, tang):  # fmt: skip
-    """:func:`_forces` of a planar chain (:func:`_planar`): the same quantities without
-    the terms that are exactly zero (the out-of-plane components are set to zero), to
-    round-off (the bend angle as one signed ``atan2``, one division per tangent)."""
-    for i in range(n):
-        s0 = u[o + i, 0] - vel[f, i, 0]
-        s1 = u[o + i, 1] - vel[f, i, 1]
-        cd = c_t * drag_factor(math.sqrt(s0 * s0 + s1 * s1) * d / nu)
-        av[i] = m_dt + cd
-        k = o + i
-        bv[i, 0] = m_dt * vel[f, i, 0] + cd * u[k, 0]
-        bv[i, 1] = m_dt * vel[f, i, 1] + cd * u[k, 1]
-        bv[i, 2] = 0.0
-        bw[i, 0] = 0.0
-        bw[i, 1] = 0.0
-        bw[i, 2] = inertia / dt * omega[f, i, 2] + c_r * (0.5 * (grad[k, 1, 0] - grad[k, 0, 1]))
-    for c in range(3):
-        bend[0, c] = 0.0
-        bend[n, c] = 0.0
-        tang[0, c] = 0.0
-        tang[n, c] = 0.0
-    for j in range(n - 1):
-        z0x, z0y, z1x, z1y = z[f, j, 0], z[f, j, 1], z[f, j + 1, 0], z[f, j + 1, 1]
-        # _bend with z components zero: the signed angle from z_j to z_{j+1} about e_z
-        bend[j + 1, 0] = 0.0
-        bend[j + 1, 1] = 0.0
-        bend[j + 1, 2] = math.atan2(z0x * z1y - z0y * z1x, z0x * z1x + z0y * z1y)
-        t0 = z0x + z1x
-        t1 = z0y + z1y
-        it = 1.0 / math.sqrt(t0 * t0 + t1 * t1)
-        tang[j + 1, 0] = t0 * it
-        tang[j + 1, 1] = t1 * it
-        tang[j + 1, 2] = 0.0
-
-
-#: Reciprocals of the divisors of :func:`fibre_core.kernels.rotate`'s series.
-_R = (1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rodrigues(wx, wy, wz, dt):
-    """Coefficients ``(a, b)`` of :func:`fibre_core.kernels.rotate` for the rotation vector
-    ``w dt``, to round-off (its series multiplied by the reciprocals of its divisors)."""
-    th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
-    if th2 < 1e-4:  # series to round-off (next terms below 1e-16 relative)
-        a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
-        b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
-    else:
-        th = math.sqrt(th2)
-        a = dt * math.sin(th) / th
-        b = dt * dt * (1.0 - math.cos(th)) / th2
-    return a, b
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _turn(zx, zy, zz, wx, wy, wz, a, b):
-    """:func:`fibre_core.kernels.rotate` with its coefficients ``(a, b)`` given
-    (:func:`_rodrigues`; for one rotation of many vectors, computed once)."""
-    cx = wy * zz - wz * zy
-    cy = wz * zx - wx * zz
-    cz = wx * zy - wy * zx
-    nx = zx + a * cx + b * (wy * cz - wz * cy)
-    ny = zy + a * cy + b * (wz * cx - wx * cz)
-    nz = zz + a * cz + b * (wx * cy - wy * cx)
-    inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-    return nx * inv, ny * inv, nz * inv
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _turn_planar(zx, zy, wz, a, b):
-    """:func:`_turn` of an in-plane ``z`` about the plane's normal (``w = (0, 0, wz)``):
-    the same values without the exactly zero terms."""
-    cx = -(wz * zy)
-    cy = wz * zx
-    nx = zx + a * cx + b * -(wz * cy)
-    ny = zy + a * cy + b * (wz * cx)
-    inv = 1.0 / math.sqrt(nx * nx + ny * ny)
-    return nx * inv, ny * inv
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _update(f, n, pos, z, vel, omega, vnew, y, h, dt, near):
-    """Velocities, then positions and directions of chain ``f``; its joint defect before
-    the closure (m), then the chain rebuilt about its centroid (closes the joints).
-
-    The chain's mean rotation takes a second-order (Adams-Bashforth) correction, a common
-    rotation by dt (mean omega_new - mean omega_old) / 2 that leaves the joint angles
-    alone (the bending modes keep the unconditionally stable first-order step); not
-    within reach of a wall (``near``), where the contact solve holds for omega_new alone.
-    """
-    dwx = dwy = dwz = 0.0
-    if not near:
-        for i in range(n):
-            dwx += y[i, 0] - omega[f, i, 0]
-            dwy += y[i, 1] - omega[f, i, 1]
-            dwz += y[i, 2] - omega[f, i, 2]
-        dwx *= 0.5 / n
-        dwy *= 0.5 / n
-        dwz *= 0.5 / n
-    a2, b2 = _rodrigues(dwx, dwy, dwz, dt)  # the common rotation: once for the chain
-    for i in range(n):
-        for c in range(3):
-            vel[f, i, c] = vnew[i, c]
-            omega[f, i, c] = y[i, c]
-            pos[f, i, c] += dt * vel[f, i, c]
-        a, b = _rodrigues(y[i, 0], y[i, 1], y[i, 2], dt)
-        zx, zy, zz = _turn(z[f, i, 0], z[f, i, 1], z[f, i, 2], y[i, 0], y[i, 1], y[i, 2], a, b)
-        z[f, i, 0], z[f, i, 1], z[f, i, 2] = _turn(zx, zy, zz, dwx, dwy, dwz, a2, b2)
-    worst = 0.0
-    for j in range(n - 1):
-        gp = 0.0
-        for c in range(3):
-            gp += (pos[f, j, c] + h * z[f, j, c] - pos[f, j + 1, c] + h * z[f, j + 1, c]) ** 2
-        worst = max(worst, math.sqrt(gp))
-    for c in range(3):
-        _close(f, n, pos, z, h, c)
-    return worst
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _close(f, n, pos, z, h, c):
-    """Component ``c`` of chain ``f`` rebuilt from its directions about its centroid."""
-    cen = 0.0
-    for i in range(n):
-        cen += pos[f, i, c]
-    cen /= n
-    acc = 0.0
-    tot = 0.0
-    for i in range(n):
-        if i > 0:
-            acc += h * (z[f, i - 1, c] + z[f, i, c])
-        tot += acc
-    shift = cen - tot / n
-    acc = 0.0
-    for i in range(n):
-        if i > 0:
-            acc += h * (z[f, i - 1, c] + z[f, i, c])
-        pos[f, i, c] = shift + acc
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt):
-    """:func:`_update` of a planar chain not within reach of a wall, to round-off: the
-    out-of-plane components stay zero (the heights of the spheres are not rebuilt, where
-    :func:`_update` would only round them), and a segment's two rotations, about the same
-    axis ``e_z``, are one by their summed angle."""
-    dwz = 0.0
-    for i in range(n):
-        dwz += y[i, 2] - omega[f, i, 2]
-    dwz *= 0.5 / n
-    for i in range(n):
-        wz = y[i, 2]
-        vel[f, i, 0] = vnew[i, 0]
-        vel[f, i, 1] = vnew[i, 1]
-        omega[f, i, 2] = wz
-        pos[f, i, 0] += dt * vnew[i, 0]
-        pos[f, i, 1] += dt * vnew[i, 1]
-        # the sphere's rotation and the common one are about the same axis: one rotation
-        a, b = _rodrigues(0.0, 0.0, wz + dwz, dt)
-        z[f, i, 0], z[f, i, 1] = _turn_planar(z[f, i, 0], z[f, i, 1], wz + dwz, a, b)
-    worst = 0.0
-    for j in range(n - 1):
-        g0 = pos[f, j, 0] + h * z[f, j, 0] - pos[f, j + 1, 0] + h * z[f, j + 1, 0]
-        g1 = pos[f, j, 1] + h * z[f, j, 1] - pos[f, j + 1, 1] + h * z[f, j + 1, 1]
-        worst = max(worst, math.sqrt(g0 * g0 + g1 * g1))
-    _close(f, n, pos, z, h, 0)
-    _close(f, n, pos, z, h, 1)
-    return worst
 
 
 @njit(cache=True, error_model="numpy")
@@ -306,13 +60,13 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     touched = False
     n = nseg[f]
     kdt = kb[f] * dt
-    planar = planar_ok and _planar(f, o, n, z, vel, omega, u, grad)
+    planar = planar_ok and is_planar(f, o, n, z, vel, omega, u, grad)
     # ---- flow -> forces: drag, inertia, torque of each sphere; bending of each joint
     if planar:
-        _forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
+        forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
                        av, bv, bw, bend, tang)  # fmt: skip
     else:
-        _forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av, bv,
+        forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, av, bv,
                 bw, bend, tang)  # fmt: skip
     # ---- constraints: joint forces and angular velocities (block LDL^T, or block
     # Thomas with pivoted LU for stiff chains: chain_ldl.LDL_MAX_STIFFNESS)
@@ -393,11 +147,11 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             fric[f, i] = ctan[i] if act[i] else 0.0
             if act[i]:
                 touched = True
-    # ---- update: velocities, positions and directions, joint closure (see _update)
+    # ---- update: velocities, positions and directions, joint closure (see update)
     if planar and not near:
-        worst = _update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
+        worst = update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
     else:
-        worst = _update(f, n, pos, z, vel, omega, vnew, y, h, dt, near)
+        worst = update(f, n, pos, z, vel, omega, vnew, y, h, dt, near)
     low = 1e300
     if near:
         seg = np.int64(0)  # not a literal 0 (see walls.wall_distance)
@@ -530,5 +284,5 @@ def max_joint_angles(z, nseg):
     tmp = np.empty(3)
     for f in range(z.shape[0]):
         for j in range(nseg[f] - 1):
-            out[f] = max(out[f], _bend_vector(z[f, j], z[f, j + 1], tmp))
+            out[f] = max(out[f], bend_vector(z[f, j], z[f, j + 1], tmp))
     return out

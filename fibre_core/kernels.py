@@ -99,6 +99,13 @@ def rotate(zx, zy, zz, wx, wy, wz, dt):
         th = math.sqrt(th2)
         a = dt * math.sin(th) / th
         b = dt * dt * (1.0 - math.cos(th)) / th2
+    return turn(zx, zy, zz, wx, wy, wz, a, b)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def turn(zx, zy, zz, wx, wy, wz, a, b):
+    """``z + a (w x z) + b w x (w x z)``, renormalised: :func:`rotate` with its
+    coefficients ``(a, b)`` given (one rotation of many vectors computes them once)."""
     cx = wy * zz - wz * zy
     cy = wz * zx - wx * zz
     cz = wx * zy - wy * zx
