@@ -17,6 +17,25 @@ from numba import njit
 from .drag import drag_factor
 from .kernels import turn
 
+#: Taylor coefficients of ``atan t = t (1 + sum_k c_k t^2k)``, ``k = 1..7``.
+_ATAN = (-1.0 / 3, 1.0 / 5, -1.0 / 7, 1.0 / 9, -1.0 / 11, 1.0 / 13, -1.0 / 15)
+#: Largest ``|t|`` of the series: the first term left out, ``t^17 / 17``, is 6e-18 ``|t|``.
+_ATAN_SERIES_MAX = 0.1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def joint_angle(sn, cs):
+    """``atan2(sn, cs)`` (rad): by its Taylor series in ``t = sn / cs`` to ``t^15`` when
+    ``cs > 0`` and ``|t| <= 0.1`` (joint angles below 5.7 deg: a flexible chain's joints;
+    exact to round-off, a few times cheaper than ``atan2``), else by ``atan2``."""
+    if cs > 0.0 and abs(sn) <= _ATAN_SERIES_MAX * cs:
+        t = sn / cs
+        t2 = t * t
+        c = _ATAN
+        p = c[4] + t2 * (c[5] + t2 * c[6])
+        return t * (1.0 + t2 * (c[0] + t2 * (c[1] + t2 * (c[2] + t2 * (c[3] + t2 * p)))))
+    return math.atan2(sn, cs)
+
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _bend(z0x, z0y, z0z, z1x, z1y, z1z):
@@ -26,7 +45,7 @@ def _bend(z0x, z0y, z0z, z1x, z1y, z1z):
     cz = z0x * z1y - z0y * z1x
     sn = math.sqrt(cx * cx + cy * cy + cz * cz)
     cs = z0x * z1x + z0y * z1y + z0z * z1z
-    theta = math.atan2(sn, cs)
+    theta = joint_angle(sn, cs)
     scale = theta / sn if sn > 1e-300 else 1.0
     return cx * scale, cy * scale, cz * scale, theta
 
@@ -104,7 +123,7 @@ def forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inerti
                    bv, bw, bend, tang):  # fmt: skip
     """:func:`forces` of a planar chain (:func:`is_planar`): the same quantities without
     the terms that are exactly zero (the out-of-plane components are set to zero), to
-    round-off (the bend angle as one signed ``atan2``, one division per tangent)."""
+    round-off (the bend angle as one signed :func:`joint_angle`, one division per tangent)."""
     for i in range(n):
         s0 = u[o + i, 0] - vel[f, i, 0]
         s1 = u[o + i, 1] - vel[f, i, 1]
@@ -123,7 +142,7 @@ def forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inerti
         # _bend with z components zero: the signed angle from z_j to z_{j+1} about e_z
         bend[j + 1, 0] = 0.0
         bend[j + 1, 1] = 0.0
-        bend[j + 1, 2] = math.atan2(z0x * z1y - z0y * z1x, z0x * z1x + z0y * z1y)
+        bend[j + 1, 2] = joint_angle(z0x * z1y - z0y * z1x, z0x * z1x + z0y * z1y)
         t0 = z0x + z1x
         t1 = z0y + z1y
         it = 1.0 / math.sqrt(t0 * t0 + t1 * t1)

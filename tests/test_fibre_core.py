@@ -377,6 +377,22 @@ def test_planar_sweep_equals_the_full_sweep():
     assert np.isfinite(c.f_pos).all() and np.abs(c.f_dir[0, :, 2]).max() > 0
 
 
+def test_joint_angle_is_atan2_to_round_off():
+    # the series of small joint angles and the atan2 beyond it, both signs and quadrants
+    from fibre_core.chain_phases import joint_angle
+
+    rng = np.random.default_rng(3)
+    th = np.concatenate(
+        [rng.uniform(-0.12, 0.12, 20000), 10 ** rng.uniform(-12, -1, 2000), [0.0, 3.0, -2.0]]
+    )
+    got = np.array([joint_angle(np.sin(a), np.cos(a)) for a in th])
+    ref = np.arctan2(np.sin(th), np.cos(th))
+    assert np.abs(got - ref).max() <= 4e-16 * np.abs(ref).max(initial=1e-300)
+    small = np.abs(ref) > 0
+    assert (np.abs(got - ref)[small] / np.abs(ref[small])).max() < 1e-15
+    assert joint_angle(0.0, 1.0) == 0.0 and joint_angle(1.0, -1.0) == np.arctan2(1.0, -1.0)
+
+
 def _chain_system(rng, z):
     """Inputs of the chain sweeps for directions ``z (n, 3)`` (normalised here): unit
     ``z``, joint tangents, bends (rad), ``av``, ``bv``, ``bw`` (random, SI magnitudes)."""
