@@ -16,14 +16,18 @@ division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
 * rigid (``kernels.rigid_step``): 70 per sphere (velocity, slip, drag, the sums of the
   6x6 system, vorticity) + 42 for the direction (``rotate``) and ~330 per fibre for the
   6x6 solve: ~80 per sphere at 40 spheres;
-* flexible, planar (``flexible._chain_step`` + ``chain_ldl.ldl_planar``): forces 40,
-  joint bend and tangent 32, block LDL^T sweep ~110 (1x1 and 2x2 pivots: factor and
-  forward ~94, back-substitution 18), velocities 15, update and closure 95: ~290
-  (the pivoted-LU block Thomas of ``chain_sweeps._sweep_planar``, still taken by stiff
-  chains, ``kb dt / a_w > chain_ldl.LDL_MAX_STIFFNESS``: sweep 150, ~330);
+* flexible, planar (``flexible._chain_step`` with the planar path of
+  ``chain_phases`` + ``chain_ldl.ldl_planar``): forces 20, joint bend (the series of
+  ``chain_phases.joint_angle``) and tangent 33, block LDL^T sweep ~110 (1x1 and 2x2
+  pivots: factor and forward ~94, back-substitution 18), velocities 11, update (one
+  rotation about e_z per segment) 43, joint defect and closure 30: ~250 (before this
+  round's planar path, ~290; the pivoted-LU block Thomas of
+  ``chain_sweeps._sweep_planar``, still taken by stiff chains, ``kb dt / a_w >
+  chain_ldl.LDL_MAX_STIFFNESS``: sweep 150, ~290);
 * flexible, 3D (``chain_ldl.ldl_full``): the block LDL^T sweep with 3x3 pivots ~640
   (factor and forward ~570: two cofactor inverses 60, multipliers 150, Schur updates
-  ~300, right-hand sides ~60; back-substitution 72): ~770. The pivoted LU of
+  ~300, right-hand sides ~60; back-substitution 72): ~750 (~770 before the common
+  rotation's coefficients were computed once per chain). The pivoted LU of
   ``chain_sweeps._sweep_full`` (stiff chains): 6x6 blocks (fill 60, Schur update 250,
   pivoted 6x6 solve with 7 right-hand sides 590, back-substitution 72): ~1100.
 
@@ -53,7 +57,7 @@ from fibre_core import FibreProperties, release, simple_shear, simulate  # noqa:
 from fibre_core.orientation3d import half_sphere_design  # noqa: E402
 
 #: Flops per segment-step (see the module docstring).
-FLOPS = {"rigid": 80, "flexible": 290, "flexible-3d": 770}
+FLOPS = {"rigid": 80, "flexible": 250, "flexible-3d": 750}
 
 
 def peak_flops(n: int = 1024, repeat: int = 5) -> float:

@@ -58,7 +58,7 @@ def bend_vector(z0, z1, out):
     return theta
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def is_planar(f, o, n, z, vel, omega, u, grad):
     """Whether chain ``f`` and the flow at its spheres have no out-of-plane component."""
     for i in range(n):
@@ -113,9 +113,9 @@ def forces(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, 
         for c in range(3):
             tang[j + 1, c] = z[f, j, c] + z[f, j + 1, c]
             tn += tang[j + 1, c] ** 2
-        tn = math.sqrt(tn)
+        it = 1.0 / math.sqrt(tn)
         for c in range(3):
-            tang[j + 1, c] /= tn
+            tang[j + 1, c] *= it
 
 
 @njit(cache=True, inline="always", error_model="numpy")

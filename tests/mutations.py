@@ -77,7 +77,7 @@ def _flip_vorticity(a: int, b: int) -> str:
 
 
 _OMEGA = {"x": (2, 1), "y": (0, 2), "z": (1, 0)}
-_KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/flexible.py"}
+_KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain_phases.py"}
 #: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
 _SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py")
 
