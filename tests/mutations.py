@@ -112,6 +112,17 @@ MUTATIONS: tuple[Mutation, ...] = (
         for c in "xyz"
     ),
     Mutation(
+        "torque-z-flexible-planar",
+        "flexible kernel, planar path only: sign of the fluid torque pi mu d^3 Omega_z flipped",
+        (
+            Edit(
+                "fibre_core/chain_phases.py",
+                r"c_r \* \(0\.5 \* \(grad\[k, 1, 0\] - grad\[k, 0, 1\]\)\)",
+                "c_r * (0.5 * (grad[k, 0, 1] - grad[k, 1, 0]))",
+            ),
+        ),
+    ),
+    Mutation(
         "morsi-alexander-a1-x1.1",
         "Morsi-Alexander a1 of 1 <= Re < 10 (1.222) increased by 10%",
         (Edit("fibre_core/drag.py", r"\[\s*10\.0,\s*1\.222,", "[10.0, 1.3442,"),),
