@@ -15,7 +15,7 @@ import math
 from numba import njit
 
 from .drag import drag_factor
-from .kernels import turn
+from .kernels import rotation_coefficients, turn
 
 #: Taylor coefficients of ``atan t = t (1 + sum_k c_k t^2k)``, ``k = 1..7``.
 _ATAN = (-1.0 / 3, 1.0 / 5, -1.0 / 7, 1.0 / 9, -1.0 / 11, 1.0 / 13, -1.0 / 15)
@@ -151,25 +151,6 @@ def forces_planar(f, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inerti
         tang[j + 1, 2] = 0.0
 
 
-#: Reciprocals of the divisors of :func:`fibre_core.kernels.rotate`'s series.
-_R = (1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rodrigues(wx, wy, wz, dt):
-    """Coefficients ``(a, b)`` of :func:`fibre_core.kernels.rotate` for the rotation vector
-    ``w dt``, to round-off (its series multiplied by the reciprocals of its divisors)."""
-    th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
-    if th2 < 1e-4:  # series to round-off (next terms below 1e-16 relative)
-        a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
-        b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
-    else:
-        th = math.sqrt(th2)
-        a = dt * math.sin(th) / th
-        b = dt * dt * (1.0 - math.cos(th)) / th2
-    return a, b
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _turn_planar(zx, zy, wz, a, b):
     """:func:`fibre_core.kernels.turn` of an in-plane ``z`` about the plane's normal
@@ -201,13 +182,13 @@ def update(f, n, pos, z, vel, omega, vnew, y, h, dt, near):
         dwx *= 0.5 / n
         dwy *= 0.5 / n
         dwz *= 0.5 / n
-    a2, b2 = _rodrigues(dwx, dwy, dwz, dt)  # the common rotation: once for the chain
+    a2, b2 = rotation_coefficients(dwx, dwy, dwz, dt)  # the common rotation: once for the chain
     for i in range(n):
         for c in range(3):
             vel[f, i, c] = vnew[i, c]
             omega[f, i, c] = y[i, c]
             pos[f, i, c] += dt * vel[f, i, c]
-        a, b = _rodrigues(y[i, 0], y[i, 1], y[i, 2], dt)
+        a, b = rotation_coefficients(y[i, 0], y[i, 1], y[i, 2], dt)
         zx, zy, zz = turn(z[f, i, 0], z[f, i, 1], z[f, i, 2], y[i, 0], y[i, 1], y[i, 2], a, b)
         z[f, i, 0], z[f, i, 1], z[f, i, 2] = turn(zx, zy, zz, dwx, dwy, dwz, a2, b2)
     worst = 0.0
@@ -260,7 +241,7 @@ def update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt):
         pos[f, i, 0] += dt * vnew[i, 0]
         pos[f, i, 1] += dt * vnew[i, 1]
         # the sphere's rotation and the common one are about the same axis: one rotation
-        a, b = _rodrigues(0.0, 0.0, wz + dwz, dt)
+        a, b = rotation_coefficients(0.0, 0.0, wz + dwz, dt)
         z[f, i, 0], z[f, i, 1] = _turn_planar(z[f, i, 0], z[f, i, 1], wz + dwz, a, b)
     worst = 0.0
     for j in range(n - 1):

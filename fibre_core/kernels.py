@@ -91,15 +91,28 @@ def rotate(zx, zy, zz, wx, wy, wz, dt):
     by ``atan(theta_perp)`` and grew Jeffery's orbit constant by ``(w dt)^2 / 2`` per step.
     Flops: 42 (+ sqrt, division; sin and cos only when ``theta >= 0.01``).
     """
+    a, b = rotation_coefficients(wx, wy, wz, dt)
+    return turn(zx, zy, zz, wx, wy, wz, a, b)
+
+
+#: Reciprocals of the divisors of the series of :func:`rotation_coefficients`.
+_R = (1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rotation_coefficients(wx, wy, wz, dt):
+    """``a = sin(theta) / |w|``, ``b = (1 - cos theta) / |w|^2`` of :func:`rotate`,
+    ``theta = |w| dt``; below ``theta = 0.01`` by their series to round-off (next terms
+    below 1e-16 relative; multiplied by the reciprocals of the divisors)."""
     th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
-    if th2 < 1e-4:  # series to round-off (next terms below 1e-16 relative)
-        a = dt * (1.0 - th2 / 6.0 * (1.0 - th2 / 20.0 * (1.0 - th2 / 42.0)))
-        b = dt * dt * 0.5 * (1.0 - th2 / 12.0 * (1.0 - th2 / 30.0 * (1.0 - th2 / 56.0)))
+    if th2 < 1e-4:
+        a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
+        b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
     else:
         th = math.sqrt(th2)
         a = dt * math.sin(th) / th
         b = dt * dt * (1.0 - math.cos(th)) / th2
-    return turn(zx, zy, zz, wx, wy, wz, a, b)
+    return a, b
 
 
 @njit(cache=True, inline="always", error_model="numpy")
