@@ -44,6 +44,7 @@ FAST_TESTS = (
     "tests/test_ideal_contraction.py",
     "tests/test_wall_contact.py",
     "tests/test_calibration.py",
+    "tests/test_interpolate.py",
 )
 PYTHON = sys.executable
 
@@ -78,6 +79,8 @@ def _flip_vorticity(a: int, b: int) -> str:
 
 _OMEGA = {"x": (2, 1), "y": (0, 2), "z": (1, 0)}
 _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain_phases.py"}
+#: The modules defining each kernel's drag coefficients ``c_t``, ``c_r``.
+_STEP_MODULES = {"rigid": "fibre_core/kernels.py", "flexible": "fibre_core/flexible.py"}
 #: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
 _SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py")
 
@@ -192,6 +195,82 @@ MUTATIONS: tuple[Mutation, ...] = (
                 "fibre_core/turbulence.py",
                 r"c_rotation \* \(length\*\*2 / eps\)",
                 "2.0 * c_rotation * (length**2 / eps)",
+            ),
+        ),
+    ),
+    *(
+        Mutation(
+            f"stokes-drag-x2-{kind}",
+            f"{kind} kernel: the sphere's translational drag 3 pi mu d doubled",
+            (Edit(path, r"c_t = 3\.0 \* math\.pi \* mu \* d\b", "c_t = 6.0 * math.pi * mu * d"),),
+        )
+        for kind, path in _STEP_MODULES.items()
+    ),
+    *(
+        Mutation(
+            f"rotational-drag-x2-{kind}",
+            f"{kind} kernel: the sphere's rotational drag pi mu d^3 doubled",
+            (Edit(path, r"c_r = math\.pi \* mu \* d\*\*3", "c_r = 2.0 * math.pi * mu * d**3"),),
+        )
+        for kind, path in _STEP_MODULES.items()
+    ),
+    Mutation(
+        "lagrangian-time-x2",
+        "turbulent translation: the Lagrangian integral time C_L k / epsilon doubled",
+        (
+            Edit(
+                "fibre_core/turbulence.py",
+                r"return c_lagrangian \* np\.maximum\(k, K_FLOOR\)",
+                "return 2.0 * c_lagrangian * np.maximum(k, K_FLOOR)",
+            ),
+        ),
+    ),
+    Mutation(
+        "reynolds-stress-x2",
+        "turbulent translation: the velocity fluctuations' covariance (Reynolds stress) doubled",
+        (
+            Edit(
+                "fibre_core/dispersion.py",
+                r"self\.chol\[idx\] = reynolds_cholesky_3d\(r\)",
+                "self.chol[idx] = 2.0**0.5 * reynolds_cholesky_3d(r)",
+            ),
+            Edit(
+                "fibre_core/dispersion.py",
+                r"self\.chol\[idx\] = inplane_cholesky\(r\[:, 0\], r\[:, 1\], r\[:, 3\]\)",
+                "self.chol[idx] = 2.0**0.5 * inplane_cholesky(r[:, 0], r[:, 1], r[:, 3])",
+            ),
+        ),
+    ),
+    Mutation(
+        "drift-sign",
+        "turbulent translation: the well-mixed drift (T_L / 2) dR_ij/dx_j flipped",
+        (
+            Edit(
+                "fibre_core/turbulence.py",
+                r"half_t = np\.where\(ok, 0\.5 \* c_lagrangian",
+                "half_t = np.where(ok, -0.5 * c_lagrangian",
+            ),
+        ),
+    ),
+    Mutation(
+        "interpolant-gradient-swapped",
+        "field interpolation: the velocity gradient's d/dx and d/dy columns swapped",
+        (
+            Edit(
+                "fibre_core/dual_grid_kernels.py",
+                r"u\[k, c\], grad\[k, c, 0\], grad\[k, c, 1\] = _bilinear\(",
+                "u[k, c], grad[k, c, 1], grad[k, c, 0] = _bilinear(",
+            ),
+        ),
+    ),
+    Mutation(
+        "interpolant-jacobian-sign",
+        "field interpolation: the term (dv/dt)(dy/ds) of dv/dx flipped in sign (tapered cells)",
+        (
+            Edit(
+                "fibre_core/dual_grid_kernels.py",
+                r"return v, \(dvs \* jyt - dvt \* jys\) \* inv,",
+                "return v, (dvs * jyt + dvt * jys) * inv,",
             ),
         ),
     ),

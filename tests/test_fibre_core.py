@@ -524,3 +524,49 @@ def test_history_of_fibres_stopping_at_different_times():
     np.testing.assert_array_equal(st.r_dir[rows_r], before[1][rows_r])
     np.testing.assert_array_equal(st.f_pos[[1, 2]], before[2][[1, 2]])  # fibres 3 and 5
     assert not np.array_equal(st.r_centre[1], before[0][1])  # fibre 2 moved again
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 40, 80])
+@pytest.mark.parametrize("slip", [0.0, 0.05, 2.0])
+def test_rigid_sphere_sums_are_the_model_sums(n, slip):
+    """The sums of a rigid chain's 6x6 system (``rigid_forces.sphere_sums``) are the
+    model's sums written out in numpy, sphere by sphere, to round-off: Stokes drag, and
+    slips into Morsi & Alexander's ranges (Re up to ~50)."""
+    from fibre_core.rigid_forces import sphere_sums
+
+    rng = np.random.default_rng(7)
+    d, nu, mu, rho = 25e-6, 1e-6, 1e-3, 1500.0
+    c_t = 3 * np.pi * mu * d
+    m_dt = rho * np.pi * d**3 / 6 / 2e-6
+    o = 3
+    u = rng.normal(size=(o + n + 2, 3)) * 3e-4 + np.array([1.0, 0.2, 0.1])
+    grad = rng.normal(size=(o + n + 2, 3, 3)) * 50.0
+    p = rng.normal(size=3)
+    p /= np.linalg.norm(p)
+    wp = np.cross(rng.normal(size=3), p)
+    v0 = u[o : o + n].mean(axis=0) + slip * np.array([0.6, -0.8, 0.0])
+    re, cd = np.empty(n), np.empty(n)
+    got = np.array(sphere_sums(u, grad, o, n, d, nu, c_t, m_dt, tuple(v0), tuple(p), tuple(wp),
+                               re, cd))  # fmt: skip
+    s_i = (np.arange(n) - 0.5 * (n - 1)) * d
+    v_i = v0 + s_i[:, None] * wp
+    uu = u[o : o + n]
+    re = np.linalg.norm(uu - v_i, axis=1) * d / nu
+    if slip == 2.0:
+        assert re.min() > 10.0  # the Morsi-Alexander ranges, not only Stokes
+    cd = c_t * np.array([1.0 if r < 0.1 else drag_coefficient(r) * r / 24.0
+                         for r in re])  # fmt: skip
+    a = m_dt + cd
+    q = m_dt * v_i + cd[:, None] * uu
+    g = grad[o : o + n]
+    om = 0.5 * np.stack(
+        [g[:, 2, 1] - g[:, 1, 2], g[:, 0, 2] - g[:, 2, 0], g[:, 1, 0] - g[:, 0, 1]], axis=1
+    )
+    ref = np.concatenate([[a.sum(), (a * s_i).sum(), (a * s_i**2).sum()], q.sum(0),
+                          (s_i[:, None] * np.cross(p, q)).sum(0), om.sum(0)])  # fmt: skip
+    # each group on the scale of its terms (S1 and G cancel in pairs along the chain)
+    terms = (a.sum(), a.sum() * n * d, a.sum() * (n * d) ** 2, np.abs(q).sum(),
+             np.abs(q).sum() * n * d, np.abs(om).sum())  # fmt: skip
+    groups = ((0, 1), (1, 2), (2, 3), (3, 6), (6, 9), (9, 12))
+    for (lo, hi), scale in zip(groups, terms, strict=True):
+        np.testing.assert_allclose(got[lo:hi], ref[lo:hi], rtol=0, atol=1e-13 * scale)

@@ -9,7 +9,6 @@ from fibre_core.dispersion import Dispersion, HomogeneousTurbulence
 from fibre_core.theory import shape_factor
 from fibre_core.turbulence import (
     DispersionModel,
-    lagrangian_time,
     rotary_diffusivity,
     rotation_factor,
     transverse_structure,
@@ -18,6 +17,13 @@ from fibre_core.turbulence import (
 NU = 1e-6
 K, EPS = 0.02, 1.0
 ISO = (2 * K / 3, 0.0, 0.0, 2 * K / 3, 0.0, 2 * K / 3)
+#: ``T_L = C_L k / epsilon`` with the documented C_L = 0.3 (docs/physics.md), written out
+#: here, not taken from the module under test: a changed T_L must fail the tests below.
+C_L = 0.3
+
+
+def _lagrangian_time(eps, k):
+    return C_L * k / eps
 
 
 def _population(n, length, d=25e-6, angles=None, seed=0):
@@ -84,7 +90,7 @@ def test_translational_dispersion_follows_the_reynolds_stresses():
     n, length = 400, 0.25e-3
     r = (0.02, 0.006, 0.0, 0.01, 0.0, 0.01)
     kk = 0.5 * (r[0] + r[3] + r[5])
-    t_l = lagrangian_time(EPS, kk)
+    t_l = _lagrangian_time(EPS, kk)
     state = _population(n, length)
     flow = HomogeneousTurbulence(uniform_flow((0, 0, 0)), r, EPS)
     disp = Dispersion(DispersionModel(seed=2, rotation=False), [length] * n, state.nseg, NU)
@@ -254,7 +260,7 @@ def test_3d_translation_follows_the_full_reynolds_stresses():
     n, length = 400, 0.25e-3
     r = (0.02, 0.006, 0.0, 0.01, 0.0, 0.005)
     kk = 0.5 * (r[0] + r[3] + r[5])
-    t_l = lagrangian_time(EPS, kk)
+    t_l = _lagrangian_time(EPS, kk)
     state = _population(n, length)
     flow = HomogeneousTurbulence(uniform_flow((0, 0, 0)), r, EPS)
     model = DispersionModel(seed=2, rotation=False, three_d=True)
