@@ -270,14 +270,14 @@ def _population_job(
     (``None``: the attempt that owns ``work`` now). The summary, tagged with ``run_id``,
     is written by this process, from its results.
     """
-    from .foam_io import load_flow
+    from .foam_io import load_flow_cached
     from .runfolder import RUN_ID
 
     if run_id is None:
         run_id = (work / RUN_ID).read_text() if (work / RUN_ID).is_file() else ""
 
     t0 = time.perf_counter()
-    flow = load_flow(
+    flow = load_flow_cached(
         flow_dir / "case",
         extra_fields=("R", "epsilon") if turbulent else (),
         near_wall=case.fibres.near_wall_velocity,

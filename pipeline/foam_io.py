@@ -10,6 +10,8 @@ OpenFOAM itself (``writeCellCentres``: field ``C``), not from VTK's vertex mean.
 
 from __future__ import annotations
 
+import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -110,3 +112,35 @@ def load_flow(
         raise ValueError(f"near_wall must be 'linear' or 'wall_law', got {near_wall!r}")
     u = values.pop("U")
     return StructuredFieldFlow(grid, u, values)
+
+
+def case_signature(case_dir: Path) -> tuple:
+    """``(relative path, size, mtime_ns)`` of every file under ``case_dir``, sorted: what a
+    loaded flow depends on. A rewritten field, a new time or another mesh changes it."""
+    out = []
+    for root, dirs, files in os.walk(case_dir):
+        dirs.sort()
+        for name in sorted(files):
+            path = Path(root) / name
+            st = path.stat()
+            out.append((str(path.relative_to(case_dir)), st.st_size, st.st_mtime_ns))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=2)
+def _load_flow_once(case_dir: str, extra_fields, near_wall, viscosity, signature):
+    return load_flow(Path(case_dir), extra_fields, None, near_wall, viscosity)
+
+
+def load_flow_cached(
+    case_dir: Path, extra_fields=(), near_wall: str = "linear", viscosity: float | None = None
+) -> StructuredFieldFlow:
+    """:func:`load_flow` of the latest time, kept for the next call in this process with the
+    same arguments while no file of the case changed (:func:`case_signature`): a worker
+    running several populations in one flow parses its ASCII fields once per kind (mean
+    flow; with the turbulence fields), not once per population (1.6-5 s each on the paper
+    mesh). The flow object is shared: its only state is the interpolator's search hints,
+    which change where a search starts, not what it finds."""
+    d = Path(case_dir).resolve()
+    sig = case_signature(d)
+    return _load_flow_once(str(d), tuple(extra_fields), near_wall, viscosity, sig)

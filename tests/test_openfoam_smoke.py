@@ -344,3 +344,48 @@ def test_relative_runs_folder(tmp_path, monkeypatch):
         == 0
     )
     assert (tmp_path / "runs" / "rel" / "flow" / "summary.json").is_file()
+
+
+def test_a_worker_reads_the_flow_once_while_its_files_are_unchanged(smoke_run, tmp_path):
+    """``load_flow_cached`` (each fibre-stage worker) parses a flow once per kind, reads it
+    again when a file of the case changes, and a population run in the shared flow object
+    after another population gives the stage's results to the last digit."""
+    from pipeline.fibres_stage import run_population
+    from pipeline.foam_io import load_flow, load_flow_cached
+
+    root, _ = smoke_run
+    case_dir = tmp_path / "case"
+    shutil.copytree(root / "flow" / "case", case_dir)
+    turb = load_flow_cached(case_dir, ("R", "epsilon"))
+    assert load_flow_cached(case_dir, ("R", "epsilon")) is turb
+    mean = load_flow_cached(case_dir)
+    assert mean is not turb and load_flow_cached(case_dir) is mean
+    # the same bytes written again: another mtime, so read again, and equal to a fresh load
+    latest = max((p for p in case_dir.iterdir() if p.name.isdigit()), key=lambda p: int(p.name))
+    u_file = latest / "U"
+    u_file.write_bytes(u_file.read_bytes())
+    again = load_flow_cached(case_dir, ("R", "epsilon"))
+    assert again is not turb
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 0.7, 500)
+    pts = np.stack([x, rng.uniform(-0.45, 0.45, x.size) * Contraction().height(x), 0 * x], 1)
+    fresh = load_flow(case_dir, ("R", "epsilon"))
+    for a, b in zip(again.evaluate(pts), fresh.evaluate(pts), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # a population in a flow object another population used: the stage's numbers
+    case = load_case(SMOKE)
+    stage = json.loads((root / "fibres" / "populations.json").read_text())
+    used = load_flow_cached(root / "flow" / "case", near_wall=case.fibres.near_wall_velocity,
+                            viscosity=case.flow.viscosity)  # fmt: skip
+    run_population(case, used, 2e-3, "rigid", False, 0)
+    _, summary, _ = run_population(case, used, 1e-3, "rigid", False, 0)
+    ref = stage["L1mm-rigid"]
+    for key in ("order_parameter_out", "anisotropy", "steps", "n_tracked", "min_wall_gap_m"):
+        assert summary[key] == ref[key], key
+    used = load_flow_cached(root / "flow" / "case", ("R", "epsilon"),
+                            case.fibres.near_wall_velocity, case.flow.viscosity)  # fmt: skip
+    run_population(case, used, 2e-3, "rigid", False, 0, turbulent=True)
+    _, summary, _ = run_population(case, used, 1e-3, "rigid", False, 0, turbulent=True)
+    ref = stage["L1mm-rigid-turbulent"]
+    for key in ("order_parameter_out", "anisotropy", "steps", "n_tracked", "min_wall_gap_m"):
+        assert summary[key] == ref[key], key
