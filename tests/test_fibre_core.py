@@ -554,8 +554,11 @@ def test_rigid_sphere_sums_are_the_model_sums(n, slip):
     re = np.linalg.norm(uu - v_i, axis=1) * d / nu
     if slip == 2.0:
         assert re.min() > 10.0  # the Morsi-Alexander ranges, not only Stokes
-    cd = c_t * np.array([1.0 if r < 0.1 else drag_coefficient(r) * r / 24.0
-                         for r in re])  # fmt: skip
+    # Morsi & Alexander's factor from the table's rows, looked up here (not by drag_factor)
+    row = MORSI_ALEXANDER[np.minimum(np.searchsorted(MORSI_ALEXANDER[:, 0], re, side="right"),
+                                     len(MORSI_ALEXANDER) - 1)]  # fmt: skip
+    f = (row[:, 1] * re + row[:, 2] + row[:, 3] / np.maximum(re, 1e-300)) / 24.0
+    cd = c_t * np.where(re < 0.1, 1.0, f)
     a = m_dt + cd
     q = m_dt * v_i + cd[:, None] * uu
     g = grad[o : o + n]
