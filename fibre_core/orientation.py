@@ -15,6 +15,8 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import OptimizeWarning, curve_fit
 
+from .gaussian_fit import LOWER, UPPER, fit_gaussian_batch
+
 
 def in_plane_angle(vectors: np.ndarray) -> np.ndarray:
     """Angle (deg) in (-90, 90] of ``vectors (..., 3)`` from the x axis in the x-y plane."""
@@ -40,6 +42,24 @@ def fopd(alpha_deg: np.ndarray, bins: int = 18) -> tuple[np.ndarray, np.ndarray]
     counts, _ = np.histogram(a, bins=edges)
     width = 180.0 / bins
     return 0.5 * (edges[:-1] + edges[1:]), counts / (a.size * width)
+
+
+def fopd_rows(alpha_deg: np.ndarray, bins: int = 18) -> np.ndarray:
+    """:func:`fopd`'s pdf of every row of ``alpha_deg (B, n)`` (deg), ``(B, bins)`` 1/deg.
+
+    The same bins as ``np.histogram`` (half-open, the last one closed at 90 deg), so the
+    rows equal :func:`fopd` of each row to the last bit.
+    """
+    a = np.atleast_2d(np.asarray(alpha_deg, dtype=float))
+    edges = np.linspace(-90.0, 90.0, bins + 1)
+    k = np.searchsorted(edges, a, side="right") - 1
+    k[a == edges[-1]] = bins - 1
+    inside = (k >= 0) & (k < bins)
+    rows = np.broadcast_to(np.arange(a.shape[0])[:, None], a.shape)
+    counts = np.bincount((rows * bins + k)[inside], minlength=a.shape[0] * bins).reshape(
+        a.shape[0], bins
+    )
+    return counts / (a.shape[1] * (180.0 / bins))
 
 
 def gaussian_offset(alpha, amplitude, mean, sigma, offset):
@@ -73,24 +93,60 @@ class GaussianFit:
         }
 
 
+def _start(pdf: np.ndarray, start: GaussianFit | None) -> list[float]:
+    base = float(pdf.min())
+    if start is None:
+        return [max(float(pdf.max()) - base, 1e-6), 0.0, 30.0, base]
+    return [max(start.amplitude, 1e-9), start.mean_deg, max(start.sigma_deg, 0.6), start.offset]
+
+
+def _curve_fit(centres, pdf, p0) -> np.ndarray:
+    """scipy's ``curve_fit`` (trust-region reflective) of one FOPD; RuntimeError if it fails."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OptimizeWarning)
+        popt, _ = curve_fit(
+            gaussian_offset, centres, pdf, p0=p0, bounds=(LOWER, UPPER), maxfev=20000
+        )
+    return popt
+
+
+def fit_gaussian_rows(centres: np.ndarray, pdf: np.ndarray, start: GaussianFit | None = None):
+    """:func:`fit_gaussian` of every row of ``pdf (B, nb)``: parameters ``(B, 4)``
+    (amplitude, mean, sigma, offset; ``nan`` where the fit fails).
+
+    All rows are solved together (:func:`fibre_core.gaussian_fit.fit_gaussian_batch`); a row
+    that has not converged there (a flat valley: e.g. all fibres in one bin, where a
+    narrower, higher Gaussian fits as well) is fitted by scipy's ``curve_fit`` instead,
+    from the same start.
+    """
+    c = np.asarray(centres, dtype=float)
+    p = np.atleast_2d(np.asarray(pdf, dtype=float))
+    if start is None:
+        p0 = np.array([_start(row, None) for row in p])
+    else:
+        p0 = np.array(_start(p[0], start))
+    x, ok = fit_gaussian_batch(c, p, p0)
+    for b in np.flatnonzero(~ok):
+        row_p0 = p0 if p0.ndim == 1 else p0[b]
+        try:
+            x[b] = _curve_fit(c, p[b], row_p0)
+        except RuntimeError:
+            x[b] = np.nan
+    return x
+
+
 def fit_gaussian(centres: np.ndarray, pdf: np.ndarray, start: GaussianFit | None = None):
-    """Three-parameter Gaussian plus offset fitted to a FOPD (scipy ``curve_fit``).
+    """Three-parameter Gaussian plus offset fitted to a FOPD (least squares).
 
     The mean is free; the offset is bounded to be non-negative so that
     ``Psi(90)`` stays a density. ``start``: an initial guess (e.g. the full sample's
-    fit when fitting bootstrap resamples).
+    fit when fitting bootstrap resamples). Solved to round-off by
+    :func:`fit_gaussian_rows`; RuntimeError if no fit is found.
     """
-    c = np.asarray(centres, dtype=float)
-    p = np.asarray(pdf, dtype=float)
-    base = float(p.min())
-    p0 = [max(float(p.max()) - base, 1e-6), 0.0, 30.0, base]
-    if start is not None:
-        p0 = [max(start.amplitude, 1e-9), start.mean_deg, max(start.sigma_deg, 0.6), start.offset]
-    bounds = ([0.0, -90.0, 0.5, 0.0], [np.inf, 90.0, 1e3, np.inf])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", OptimizeWarning)
-        popt, _ = curve_fit(gaussian_offset, c, p, p0=p0, bounds=bounds, maxfev=20000)
-    return GaussianFit(*[float(v) for v in popt])
+    x = fit_gaussian_rows(centres, np.asarray(pdf, dtype=float)[None, :], start)[0]
+    if not np.isfinite(x).all():
+        raise RuntimeError("the Gaussian fit of the FOPD did not converge")
+    return GaussianFit(*[float(v) for v in x])
 
 
 def histogram_anisotropy(centres: np.ndarray, pdf: np.ndarray) -> float:
@@ -99,12 +155,18 @@ def histogram_anisotropy(centres: np.ndarray, pdf: np.ndarray) -> float:
     With an even number of bins the two bins either side of 0 are averaged.
     Returns ``inf`` when no fibre lies in the end bins.
     """
+    return float(histogram_anisotropy_rows(centres, np.asarray(pdf)[None, :])[0])
+
+
+def histogram_anisotropy_rows(centres: np.ndarray, pdf: np.ndarray) -> np.ndarray:
+    """:func:`histogram_anisotropy` of every row of ``pdf (B, bins)``, ``(B,)``."""
     c = np.asarray(centres)
-    p = np.asarray(pdf)
+    p = np.asarray(pdf, dtype=float)
     order = np.argsort(np.abs(c))
-    near0 = p[order[:2]].mean() if c.size % 2 == 0 else p[order[0]]
-    ends = 0.5 * (p[0] + p[-1])
-    return float(near0 / ends) if ends > 0 else float("inf")
+    near0 = p[:, order[:2]].mean(axis=1) if c.size % 2 == 0 else p[:, order[0]]
+    ends = 0.5 * (p[:, 0] + p[:, -1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(ends > 0, near0 / np.where(ends > 0, ends, 1.0), np.inf)
 
 
 def order_parameter(alpha_deg: np.ndarray) -> float:
@@ -188,22 +250,27 @@ def bootstrap_intervals(
     except RuntimeError:
         start = None
 
-    cache: dict[bytes, float] = {}
+    centres = fopd(a, bins)[0]
 
-    def fit_anisotropy(sample):
+    def rowwise(stat):
+        # scipy passes resamples (B, n) or, for BCa's estimate, the sample (n,)
+        def fn(sample, axis=-1):
+            rows = np.asarray(sample, dtype=float).reshape(-1, sample.shape[-1])
+            return stat(fopd_rows(rows, bins)).reshape(sample.shape[:-1])
+
+        return fn
+
+    def fit_anisotropy(pdf):
         # the fit depends on the bin counts only: the n jackknife samples of BCa give
-        # at most `bins` distinct histograms, fitted once each
-        c, pdf = fopd(sample, bins)
-        key = pdf.tobytes()
-        if key not in cache:
-            try:
-                cache[key] = fit_gaussian(c, pdf, start=start).anisotropy
-            except RuntimeError:
-                cache[key] = np.nan
-        return cache[key]
+        # at most `bins` distinct histograms, each fitted once
+        uniq, inverse = np.unique(pdf, axis=0, return_inverse=True)
+        x = fit_gaussian_rows(centres, uniq, start=start)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            an = gaussian_offset(0.0, *x.T) / gaussian_offset(90.0, *x.T)
+        return an[inverse.ravel()]
 
-    def hist_anisotropy(sample):
-        return histogram_anisotropy(*fopd(sample, bins))
+    def hist_anisotropy(pdf):
+        return histogram_anisotropy_rows(centres, pdf)
 
     def order(sample, axis=-1):
         return np.cos(2.0 * np.radians(sample)).mean(axis=axis)
@@ -213,8 +280,8 @@ def bootstrap_intervals(
     out["n_boot"]["anisotropy_fit"] = min(n_boot, N_BOOT_FIT)
     for name, fn, vec in (
         ("order_parameter", order, True),
-        ("anisotropy_histogram", hist_anisotropy, False),
-        ("anisotropy_fit", fit_anisotropy, False),
+        ("anisotropy_histogram", rowwise(hist_anisotropy), True),
+        ("anisotropy_fit", rowwise(fit_anisotropy), True),
     ):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # degenerate jackknife: handled in _interval

@@ -31,3 +31,78 @@ def test_undefined_resamples_are_counted_not_dropped():
     frac = ci["n_undefined"]["anisotropy_histogram"] / 300
     assert abs(frac - (1 - 1 / b.size) ** b.size) < 0.08
     assert ci["anisotropy_histogram"][1] == np.inf  # > 2.5 % unbounded: no upper limit
+
+
+def test_rows_of_the_fopd_and_histogram_anisotropy_equal_the_single_ones():
+    from fibre_core.orientation import fopd, fopd_rows, histogram_anisotropy_rows
+
+    rng = np.random.default_rng(5)
+    a = rng.uniform(-90.0, 90.0, (60, 37))
+    a[:, :19] = np.linspace(-90.0, 90.0, 19)[None, :]  # every bin edge, 90 in the last bin
+    a[0, 19] = np.nextafter(-90.0, 0.0)
+    a[1] = 0.0  # no fibre in the end bins: inf
+    rows = fopd_rows(a, 18)
+    c = fopd(a[0], 18)[0]
+    ratio = histogram_anisotropy_rows(c, rows)
+    for k in range(a.shape[0]):
+        p = fopd(a[k], 18)[1]
+        assert np.array_equal(rows[k], p)
+        ends = 0.5 * (p[0] + p[-1])  # Psi(0): the two bins at +-5 deg; Psi(90): the end bins
+        assert ratio[k] == (0.5 * (p[8] + p[9]) / ends if ends > 0 else np.inf)
+    assert ratio[1] == np.inf
+
+
+def _resamples(n_rows, seed=6):
+    from fibre_core.orientation import fopd, fopd_rows
+
+    rng = np.random.default_rng(seed)  # like a turbulent outlet: anisotropy ~10
+    a = np.concatenate([rng.normal(2.0, 20.0, 250), rng.uniform(-90.0, 90.0, 50)])
+    a = np.clip(a, -89.9, 90.0)
+    idx = rng.integers(0, a.size, (n_rows, a.size))
+    c, p = fopd(a, 18)
+    return c, p, fopd_rows(a[idx], 18)
+
+
+def test_batched_fit_recovers_a_gaussian_exactly_and_respects_the_bounds():
+    from fibre_core.gaussian_fit import fit_gaussian_batch
+    from fibre_core.orientation import gaussian_offset
+
+    c = np.linspace(-85.0, 85.0, 18)
+    truth = np.array([[0.03, 4.0, 18.0, 0.002], [0.05, -7.0, 11.0, 0.0], [0.01, 0.0, 40.0, 0.004]])
+    pdf = np.array([gaussian_offset(c, *t) for t in truth])
+    x, ok = fit_gaussian_batch(c, pdf, np.array([0.02, 0.0, 30.0, 0.001]))
+    assert ok.all()
+    np.testing.assert_allclose(x, truth, rtol=1e-9, atol=1e-12)
+    # a FOPD below the Gaussian's tails: the offset is held at its bound 0, not negative
+    below = pdf[0] - 0.004
+    xb, okb = fit_gaussian_batch(c, below[None, :], np.array([0.02, 0.0, 30.0, 0.001]))
+    assert okb.all() and xb[0, 3] == 0.0
+
+
+def test_batched_fit_matches_scipy_curve_fit_on_bootstrap_resamples():
+    """The independent solver (scipy's trust-region reflective, numerical Jacobian) stops at
+    xtol 1e-8; the batch, iterated to round-off, must reach the same optimum: an equal or
+    lower cost and the same anisotropy Psi(0)/Psi(90) to 1e-3 (a wrong Jacobian column
+    leaves rows unconverged or at another point)."""
+    import warnings
+
+    from scipy.optimize import curve_fit
+
+    from fibre_core.gaussian_fit import LOWER, UPPER, _cost, fit_gaussian_batch
+    from fibre_core.orientation import fit_gaussian, gaussian_offset
+
+    c, p, rows = _resamples(120)
+    start = fit_gaussian(c, p)
+    s0 = np.array([start.amplitude, start.mean_deg, start.sigma_deg, start.offset])
+    x, ok = fit_gaussian_batch(c, rows, s0)
+    assert ok.mean() > 0.97
+    ref = np.empty_like(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for k, row in enumerate(rows):
+            ref[k] = curve_fit(gaussian_offset, c, row, p0=s0, bounds=(LOWER, UPPER))[0]
+    cost, cost_ref = _cost(x, c, rows), _cost(ref, c, rows)
+    assert np.all(cost[ok] <= cost_ref[ok] * (1 + 1e-9))
+    an = gaussian_offset(0.0, *x.T) / gaussian_offset(90.0, *x.T)
+    an_ref = gaussian_offset(0.0, *ref.T) / gaussian_offset(90.0, *ref.T)
+    np.testing.assert_allclose(an[ok], an_ref[ok], rtol=1e-3)
