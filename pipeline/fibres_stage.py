@@ -61,9 +61,12 @@ def _write_population(out: Path, rows, summary, res, case: Case) -> None:
 
 
 def _load_flow(case: Case, flow_dir: Path, turbulent: bool):
-    """The flow of ``flow_dir`` as this process keeps it (parsed once per kind)."""
+    """The flow of ``flow_dir`` as this process keeps it (parsed once). In a case with
+    turbulent populations the mean-flow ones take the same flow, with the turbulence
+    fields they do not read, so that a worker running both kinds parses the case once."""
     from .foam_io import load_flow_cached
 
+    turbulent = turbulent or bool(case.fibres.turbulent_dispersion)
     return load_flow_cached(
         flow_dir / "case",
         extra_fields=("R", "epsilon") if turbulent else (),
