@@ -46,6 +46,7 @@ FAST_TESTS = (
     "tests/test_calibration.py",
     "tests/test_interpolate.py",
     "tests/test_parts.py",
+    "tests/test_bootstrap.py",
 )
 PYTHON = sys.executable
 
@@ -283,6 +284,28 @@ MUTATIONS: tuple[Mutation, ...] = (
                 "fibre_core/dual_grid_kernels.py",
                 r"return v, \(dvs \* jyt - dvt \* jys\) \* inv,",
                 "return v, (dvs * jyt + dvt * jys) * inv,",
+            ),
+        ),
+    ),
+    Mutation(
+        "fopd-fit-mean-gradient-sign",
+        "FOPD fit: the Jacobian column of the Gaussian's mean flipped in sign",
+        (
+            Edit(
+                "fibre_core/gaussian_fit.py",
+                r"amp \* e \* u / sig, amp",
+                "-amp * e * u / sig, amp",
+            ),
+        ),
+    ),
+    Mutation(
+        "fopd-offset-unbounded",
+        "FOPD fit: the offset may go negative (Psi(90) no longer a density)",
+        (
+            Edit(
+                "fibre_core/gaussian_fit.py",
+                r"LOWER = np\.array\(\[0\.0, -90\.0, 0\.5, 0\.0\]\)",
+                "LOWER = np.array([0.0, -90.0, 0.5, -1.0])",
             ),
         ),
     ),
