@@ -9,16 +9,15 @@ from the RSM field (:mod:`fibre_core.turbulence`), with ``fibres.realisations`` 
 copies of the release grid (seeded from ``fibres.seed``). Populations released in 3D
 (``fibres.release_orientation``, ``fibres.isotropic_3d``): :mod:`pipeline.fibres_3d`.
 
-With several workers a population much costlier than its share is simulated in parts in
-different processes (:func:`population_parts`) and combined, to the last bit, into the
-result of the whole population (:mod:`fibre_core.parts`) before it is written.
+With several workers, populations that whole would leave a worker idle are simulated in
+parts in different processes (:func:`population_parts`) and combined, to the last bit, into
+the result of the whole population (:mod:`fibre_core.parts`) before it is written.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import math
 import multiprocessing
 import os
 import shutil
@@ -153,19 +152,57 @@ def _combine_parts(case: Case, work: Path, run_id: str, parts: list) -> dict:
     return _write_owned(case, work, run_id, rows, summary, res)
 
 
+#: Parts are added only while the predicted makespan of the stage exceeds the ideal (the
+#: total weight over the workers) by more than this factor: each part costs a release, the
+#: whole population's random draws and its share of a combine, which the weights do not
+#: count, so a split that could gain less than ~13 % of the stage is not worth making (the
+#: smoke case's four populations, 1.11x the ideal whole on 2 workers, run whole).
+BALANCE_TOLERANCE = 1.15
+
+
+def _makespan(units: list[float], workers: int) -> float:
+    """Finish time of ``units`` (weights) run costliest first, each on the next free worker:
+    the order :func:`_run_pooled` submits them in."""
+    loads = [0.0] * workers
+    for u in sorted(units, reverse=True):
+        k = loads.index(min(loads))
+        loads[k] += u
+    return max(loads)
+
+
 def population_parts(case: Case, jobs: list, workers: int) -> dict:
-    """How many parts each population of ``jobs`` is simulated in: a population costlier
-    than a worker's share of the whole stage (by :func:`population_weight`) would keep one
-    worker busy after the others finish, so it is cut into as many parts as it has shares;
-    the others run whole (on 2 workers the paper case's populations balance whole). Never
-    more parts than fibres in one release grid; 1 with one worker."""
-    if workers <= 1:
-        return {j: 1 for j in jobs}
+    """How many parts each population of ``jobs`` is simulated in, by
+    :func:`population_weight`: whole, unless one worker would be left running after the
+    others finish. Then the population with the costliest unit gets one part more, until the
+    predicted makespan is within ``BALANCE_TOLERANCE`` of the ideal or no split helps; the
+    split with the shortest makespan found, and of those the fewest parts, is returned.
+    (The paper case's ten populations balance whole on 2 and 4 workers; two populations of
+    cost 2:1 on 2 workers go in 4 and 2 parts.) Never more parts than fibres in one release
+    grid; 1 with one worker."""
+    parts = {j: 1 for j in jobs}
+    if workers <= 1 or not jobs:
+        return parts
     weights = {j: population_weight(case, j) for j in jobs}
-    share = sum(weights.values()) / workers
+    ideal = sum(weights.values()) / workers
     f = case.fibres
     cap = max(1, f.spanwise_positions * f.orientations)
-    return {j: max(1, min(cap, math.ceil(w / share - 1e-9))) for j, w in weights.items()}
+
+    def span():
+        return _makespan([weights[j] / parts[j] for j in jobs for _ in range(parts[j])], workers)
+
+    best, best_parts = span(), dict(parts)
+    for _ in range(4 * workers):
+        if best <= BALANCE_TOLERANCE * ideal:
+            break
+        can = [j for j in jobs if parts[j] < cap]
+        if not can:
+            break
+        # the costliest unit; of equal ones, the population in fewer parts
+        parts[max(can, key=lambda j: (weights[j] / parts[j], -parts[j]))] += 1
+        m = span()
+        if m < best * (1 - 1e-9):
+            best, best_parts = m, dict(parts)
+    return best_parts
 
 
 def run_one_population(case: Case, flow_dir: Path, work: Path, job, progress: bool = False) -> dict:

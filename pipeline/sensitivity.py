@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import logging
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -105,10 +104,17 @@ def _turbulent_fibres(
     case: Case, rf: RunFolder, flow_dir: Path, progress: bool, force: bool = False
 ) -> dict:
     """Only the turbulent populations of ``case`` in ``flow_dir`` -> ``rf/fibres`` (rerun
-    with ``force`` even if up to date)."""
+    with ``force`` even if up to date), run as the fibre stage runs its populations: in
+    ``fibres.workers`` processes, in parts where one worker would otherwise be left running
+    alone (:func:`pipeline.fibres_stage.population_parts`: on 2 workers the 2 mm and 1 mm
+    populations go in 2 parts each, instead of one worker idling through half the 2 mm
+    run); the parts combine to the whole population's results to the last bit."""
     import os
 
-    from .fibres_stage import _population_job
+    from foam_cases.procs import worker_init
+
+    from .fibres_stage import _population_job, _run_pooled
+    from .populations import population_name, population_weight
     from .stages import fibres_hash
 
     h = fibres_hash(case)
@@ -116,48 +122,24 @@ def _turbulent_fibres(
     if not force and rf.is_done("fibres", h) and done.is_file():
         return json.loads(done.read_text())
     f = case.fibres
-    jobs = [(L, k) for L in f.lengths for k in f.turbulent_dispersion]
-    workers = max(1, min(f.workers or (os.cpu_count() or 1), len(jobs)))
+    jobs = [(L, k, True, False) for L in f.lengths for k in f.turbulent_dispersion]
+    workers = max(1, min(f.workers or (os.cpu_count() or 1), 2 * len(jobs)))
     with rf.stage("fibres", h) as work:
         from .runfolder import RUN_ID
 
         run_id = (work / RUN_ID).read_text()
         if workers == 1:
-            res = [_population_job(case, flow_dir, work, L, k, True, False, progress, 0, run_id)
-                   for L, k in jobs]  # fmt: skip
+            for L, k, t, d3 in jobs:
+                _population_job(case, flow_dir, work, L, k, t, d3, progress, 0, run_id)
         else:
-            res = _pooled(workers, [
-                (case, flow_dir, work, L, k, True, False, progress, i, run_id)
-                for i, (L, k) in enumerate(jobs)
-            ])  # fmt: skip
-        out = {s["population"]: s for s in res}
+            costliest = sorted(jobs, key=lambda j: -population_weight(case, j))
+            _run_pooled(case, flow_dir, work, costliest, workers, progress, run_id, worker_init)
+        out = {}
+        for job in jobs:
+            name = population_name(*job)
+            out[name] = json.loads((work / name / "summary.json").read_text())
         (work / "populations.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
-
-
-def _pooled(workers: int, args: list[tuple]) -> list[dict]:
-    """``_population_job(*a)`` for each ``a`` in ``workers`` spawned processes, as the fibre
-    stage runs them: workers die with this process, and Ctrl-C or SIGTERM kills the running
-    populations instead of waiting for them."""
-    import multiprocessing
-    import os
-
-    from foam_cases.procs import worker_init
-
-    from .fibres_stage import _population_job, _stop_workers
-
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(),)
-    )
-    try:
-        futs = [pool.submit(_population_job, *a) for a in args]
-        res = [fu.result() for fu in futs]
-    except BaseException:
-        _stop_workers(pool)
-        raise
-    pool.shutdown(wait=True)
-    return res
 
 
 def run_sensitivity(

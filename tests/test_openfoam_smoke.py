@@ -20,7 +20,7 @@ from foam_cases.foamfile import (
 from foam_cases.solve import OpenFOAMError, require_openfoam
 from geometry.contraction import Contraction
 from pipeline.cli import main
-from pipeline.config import load_case
+from pipeline.config import load_case, with_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "cases" / "smoke.toml"
@@ -392,30 +392,39 @@ def test_a_worker_reads_the_flow_once_while_its_files_are_unchanged(smoke_run, t
 
 
 def test_a_population_in_parts_in_two_workers_is_the_stages_whole_population(smoke_run, tmp_path):
-    """The stage's pool with a population cut in two parts, each in its own spawned
-    worker, combined and written by the stage: its files equal those of the whole
-    population the smoke stage ran in one process, to the last bit."""
-    from foam_cases.procs import worker_init
-    from pipeline.fibres_stage import _run_pooled, population_parts
+    """The sensitivity sweep's fibres on 2 workers (the stage's pool, each turbulent
+    population cut in two parts, each part in its own spawned worker, combined and written
+    in the main process): the files of the 2 mm population equal those of the whole
+    population the smoke stage ran in one process, to the last bit, and the 1 mm one's
+    statistics too."""
+    from pipeline.fibres_stage import population_parts
     from pipeline.history_io import load_history
     from pipeline.populations import population_jobs
-    from pipeline.runfolder import RUN_ID
+    from pipeline.runfolder import RunFolder
+    from pipeline.sensitivity import _turbulent_fibres
 
     root, _ = smoke_run
     case = load_case(SMOKE)
     assert set(population_parts(case, population_jobs(case), 2).values()) == {1}  # balanced
-    job = (2e-3, "rigid", True, False)
+    two = with_overrides(case, "fibres", workers=2)
+    rf = RunFolder(two, tmp_path, overrides={"sensitivity": "base"})
+    pops = _turbulent_fibres(two, rf, root / "flow", False)
     name = "L2mm-rigid-turbulent"
-    work = tmp_path / "fibres"
-    work.mkdir()
-    (work / RUN_ID).write_text("split")
-    _run_pooled(case, root / "flow", work, [job], 2, False, "split", worker_init, {job: 2})
+    work = rf.path("fibres")
     stage = json.loads((root / "fibres" / name / "summary.json").read_text())
     mine = json.loads((work / name / "summary.json").read_text())
+    assert mine == pops[name]
     assert mine["parts"] == 2 and len(mine["part_wall_time_s"]) == 2 and "parts" not in stage
-    for key in ("order_parameter_out", "anisotropy", "bootstrap_95", "outlet_split", "steps",
-                "n_tracked", "min_wall_gap_m", "wall_touches", "time_s", "seed"):  # fmt: skip
+    costliest_first = [(2e-3, "rigid", True, False), (1e-3, "rigid", True, False)]
+    assert population_parts(two, costliest_first, 2) == dict.fromkeys(costliest_first, 2)
+    keys = ("order_parameter_out", "anisotropy", "bootstrap_95", "outlet_split", "steps",
+            "n_tracked", "min_wall_gap_m", "wall_touches", "time_s", "seed")  # fmt: skip
+    for key in keys:
         assert mine.get(key) == stage.get(key), key
+    one = json.loads((root / "fibres" / "L1mm-rigid-turbulent" / "summary.json").read_text())
+    assert pops["L1mm-rigid-turbulent"]["parts"] == 2
+    for key in keys:
+        assert pops["L1mm-rigid-turbulent"].get(key) == one.get(key), key
     for f in ("fibres.csv", "fopd.csv"):
         assert (work / name / f).read_text() == (root / "fibres" / name / f).read_text(), f
     h, h_stage = (

@@ -1,6 +1,8 @@
 """A population simulated in parts (in different processes in the fibre stage) gives the
 whole population's results to the last bit: table, summary, snapshots and final state."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -8,9 +10,11 @@ from fibre_core import ContractionFlow
 from fibre_core.dispersion import Dispersion
 from fibre_core.parts import combine_results, part_members
 from fibre_core.turbulence import DispersionModel
-from pipeline.config import build_case
+from pipeline.config import build_case, load_case
 from pipeline.fibres_stage import population_parts
 from pipeline.population import run_population, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TIMINGS = ("wall_time_s", "flow_time_s", "step_time_s", "wall_check_time_s", "dispersion_time_s")
 
@@ -118,21 +122,30 @@ def test_a_part_draws_its_members_own_random_numbers():
         Dispersion(model, np.full(6, 1e-3), np.full(6, 40), 1e-6, members=[6])
 
 
-def test_parts_hold_every_fibre_once_and_only_a_population_beyond_its_share_is_split():
+def test_parts_hold_every_fibre_once_and_only_an_unbalanced_stage_is_split():
     members = [part_members(10, j, 3) for j in range(3)]
     assert sorted(np.concatenate(members).tolist()) == list(range(10))
     with pytest.raises(ValueError, match="part"):
         part_members(10, 3, 3)
-    case = build_case({})  # the headbox defaults: one population twice as costly as the next
+    from pipeline.fibres_stage import BALANCE_TOLERANCE, _makespan
     from pipeline.populations import population_jobs, population_weight
 
+    assert _makespan([3.0, 2.0, 2.0, 2.0], 2) == 5.0  # costliest first, to the next free
+    case = load_case(ROOT / "cases" / "headbox.toml")
     jobs = population_jobs(case)
+
+    def span(parts, workers):
+        units = [population_weight(case, j) / parts[j] for j in jobs for _ in range(parts[j])]
+        return _makespan(units, workers) / (sum(population_weight(case, j) for j in jobs) / workers)
+
     assert population_parts(case, jobs, 1) == {j: 1 for j in jobs}
-    assert set(population_parts(case, jobs, 2).values()) == {1}  # 2 workers balance whole
-    for workers in (4, 8):
-        parts = population_parts(case, jobs, workers)
-        share = sum(population_weight(case, j) for j in jobs) / workers
-        assert max(parts.values()) >= 2
-        for j in jobs:
-            assert population_weight(case, j) / parts[j] <= share + 1e-12
-            assert parts[j] == 1 or population_weight(case, j) / (parts[j] - 1) > share
+    for workers in (2, 3, 4):  # the ten populations balance whole
+        assert set(population_parts(case, jobs, workers).values()) == {1}
+        assert span({j: 1 for j in jobs}, workers) <= BALANCE_TOLERANCE
+    whole = {j: 1 for j in jobs}
+    assert span(whole, 8) > BALANCE_TOLERANCE  # the largest alone exceeds a share
+    parts = population_parts(case, jobs, 8)
+    assert span(parts, 8) <= BALANCE_TOLERANCE and max(parts.values()) == 2
+    # the sensitivity sweep: two populations of cost 1:2 on 2 workers, whole 1.33x the ideal
+    pair = [(1e-3, "rigid", True, False), (2e-3, "rigid", True, False)]
+    assert population_parts(case, pair, 2) == {pair[0]: 2, pair[1]: 2}

@@ -8,7 +8,7 @@ from fibre_core.flows import ContractionFlow
 from fibre_core.turbulence import rotary_diffusivity
 from pipeline import peclet
 from pipeline.cli import main
-from pipeline.config import ConfigError, load_case
+from pipeline.config import ConfigError, build_case, load_case
 from pipeline.sensitivity import (
     check_ranges,
     default_ranges,
@@ -239,28 +239,28 @@ def test_a_base_of_zero_counts_at_both_ends_of_the_spread():
     assert s["spread_by_parameter"]["fibres.rotation_scale"] == pytest.approx(0.3)
 
 
-def test_an_interrupted_sweep_kills_its_running_populations(monkeypatch):
+def test_an_interrupted_sweep_kills_its_running_populations(monkeypatch, tmp_path):
     # Ctrl-C / SIGTERM while populations run: the pool's workers are killed, not waited for
-    from pipeline import fibres_stage, sensitivity
+    # (the sweep runs its populations through the fibre stage's pool)
+    from foam_cases.procs import worker_init
+    from pipeline import fibres_stage
 
     stopped = []
-
-    class Future:
-        def result(self):
-            raise KeyboardInterrupt
 
     class Pool:
         def __init__(self, **kwargs):
             self.kwargs = kwargs
 
         def submit(self, fn, *args):
-            return Future()
+            raise KeyboardInterrupt
 
         def shutdown(self, wait=True, cancel_futures=False):
             raise AssertionError("a clean shutdown would wait for the running populations")
 
-    monkeypatch.setattr(sensitivity, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(fibres_stage, "ProcessPoolExecutor", Pool)
     monkeypatch.setattr(fibres_stage, "_stop_workers", stopped.append)
+    case = build_case({})
+    jobs = [(1e-3, "rigid", True, False), (2e-3, "rigid", True, False)]
     with pytest.raises(KeyboardInterrupt):
-        sensitivity._pooled(2, [(), ()])
+        fibres_stage._run_pooled(case, tmp_path, tmp_path, jobs, 2, False, "id", worker_init)
     assert len(stopped) == 1 and stopped[0].kwargs["initializer"].__name__ == "worker_init"
