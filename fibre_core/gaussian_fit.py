@@ -6,10 +6,13 @@ The same least-squares problem as :func:`fibre_core.orientation.fit_gaussian` (s
 ``0.5 <= s <= 1000``, ``c >= 0``, one row per histogram. Here every row is solved by a
 projected Levenberg-Marquardt iteration (Marquardt 1963, doi:10.1137/0111030) with the
 analytic Jacobian, all rows in one array operation per iteration, run until a step no
-longer changes the parameters beyond round-off: a tighter optimum than ``curve_fit``'s
-(``xtol = ftol = 1e-8``), reached in ~1/100 of its time for a thousand resamples. A row
-that does not converge within ``MAX_ITERATIONS`` is reported (``ok`` False) for the caller
-to fit one by one.
+longer changes the parameters beyond round-off, or no step lowers the cost: a tighter
+optimum than ``curve_fit``'s (``xtol = ftol = 1e-8``), reached in 1/10-1/35 of its time
+for a few hundred resamples. A row that does not converge within ``MAX_ITERATIONS`` is
+reported (``ok`` False) for the caller to fit one by one. The iteration is local: on a
+nearly flat FOPD (Psi(0)/Psi(90) of about 2 or less) it ends in another local minimum than
+``curve_fit`` in up to 10 % of the resamples, so the caller keeps ``curve_fit`` there
+(:data:`fibre_core.orientation.BATCH_MIN_ANISOTROPY`).
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ def fit_gaussian_batch(centres: np.ndarray, pdf: np.ndarray, start: np.ndarray):
 
     Returns ``x (B, 4)`` (amplitude 1/deg, mean deg, sigma deg, offset 1/deg) and
     ``ok (B,)``: the row converged (a step of Marquardt's iteration changed no parameter
-    by more than ``STEP_TOLERANCE`` relative, or no step could lower the cost).
+    by more than ``STEP_TOLERANCE`` relative to its size, or to a floor where the parameter
+    is near 0, or no step could lower the cost) to a finite cost.
     """
     c = np.asarray(centres, dtype=float)
     p = np.atleast_2d(np.asarray(pdf, dtype=float))
@@ -53,6 +57,11 @@ def fit_gaussian_batch(centres: np.ndarray, pdf: np.ndarray, start: np.ndarray):
     done = np.zeros(nrow, bool)
     cost = _cost(x, c, p)
     eye = np.eye(4)
+    # the size below which a parameter counts as 0 in the step test (the mean can be ~0
+    # deg, the offset 0 1/deg): 1e-9 deg, and 1e-12 of the histogram's peak
+    peak = np.max(np.abs(p), axis=1, initial=0.0)[:, None]
+    floor = np.concatenate([1e-12 * peak, np.full((nrow, 2), 1e-9), 1e-12 * peak], axis=1)
+    floor = np.maximum(floor, 1e-300)
     for _ in range(MAX_ITERATIONS):
         act = np.flatnonzero(~done)
         if act.size == 0:
@@ -77,8 +86,8 @@ def fit_gaussian_batch(centres: np.ndarray, pdf: np.ndarray, start: np.ndarray):
         trial = np.clip(xa + step, LOWER, UPPER)
         new_cost = _cost(trial, c, pa)
         better = new_cost < cost[act]
-        moved = np.abs(trial - xa) <= STEP_TOLERANCE * np.maximum(np.abs(xa), 1e-300)
-        still = moved.all(axis=1)
+        tiny = np.abs(trial - xa) <= STEP_TOLERANCE * np.maximum(np.abs(xa), floor[act])
+        still = tiny.all(axis=1)
         acc = act[better]
         x[acc] = trial[better]
         cost[acc] = new_cost[better]
@@ -88,4 +97,4 @@ def fit_gaussian_batch(centres: np.ndarray, pdf: np.ndarray, start: np.ndarray):
         # converged: the step no longer moves the parameters, or no step lowers the cost
         done[act[still]] = True
         done[rej[lam[rej] > 1e16]] = True
-    return x, done
+    return x, done & np.isfinite(cost)

@@ -110,14 +110,29 @@ def _curve_fit(centres, pdf, p0) -> np.ndarray:
     return popt
 
 
+#: Below this Psi(0)/Psi(90) (a nearly flat FOPD, where the Gaussian is barely determined
+#: and its least-squares cost has several local minima) the batch's local iteration is not
+#: trusted and ``curve_fit`` fits the row, as before the batch. Measured on resamples of
+#: mixtures of a Gaussian and a uniform FOPD (300 fibres): below ~2 the batch ended in a
+#: minimum of higher cost than ``curve_fit``'s in up to 10 % of the resamples; from 2.3 up
+#: in none of 2,200, nor in the ten populations of ``make run`` (anisotropy 8-62).
+BATCH_MIN_ANISOTROPY = 3.0
+
+
+def _anisotropy(x: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return gaussian_offset(0.0, *x.T) / gaussian_offset(90.0, *x.T)
+
+
 def fit_gaussian_rows(centres: np.ndarray, pdf: np.ndarray, start: GaussianFit | None = None):
     """:func:`fit_gaussian` of every row of ``pdf (B, nb)``: parameters ``(B, 4)``
     (amplitude, mean, sigma, offset; ``nan`` where the fit fails).
 
-    All rows are solved together (:func:`fibre_core.gaussian_fit.fit_gaussian_batch`); a row
-    that has not converged there (a flat valley: e.g. all fibres in one bin, where a
-    narrower, higher Gaussian fits as well) is fitted by scipy's ``curve_fit`` instead,
-    from the same start.
+    All rows are solved together (:func:`fibre_core.gaussian_fit.fit_gaussian_batch`). A
+    row is fitted by scipy's ``curve_fit`` from the same start instead where the batch has
+    not converged (a flat valley: e.g. all fibres in one bin, where a narrower, higher
+    Gaussian fits as well), or where the start's or the row's fit has Psi(0)/Psi(90) below
+    ``BATCH_MIN_ANISOTROPY`` (a nearly flat FOPD, with several local minima).
     """
     c = np.asarray(centres, dtype=float)
     p = np.atleast_2d(np.asarray(pdf, dtype=float))
@@ -125,7 +140,11 @@ def fit_gaussian_rows(centres: np.ndarray, pdf: np.ndarray, start: GaussianFit |
         p0 = np.array([_start(row, None) for row in p])
     else:
         p0 = np.array(_start(p[0], start))
-    x, ok = fit_gaussian_batch(c, p, p0)
+    if start is not None and not start.anisotropy >= BATCH_MIN_ANISOTROPY:
+        x, ok = np.full((p.shape[0], 4), np.nan), np.zeros(p.shape[0], bool)
+    else:
+        x, ok = fit_gaussian_batch(c, p, p0)
+        ok &= _anisotropy(x) >= BATCH_MIN_ANISOTROPY
     for b in np.flatnonzero(~ok):
         row_p0 = p0 if p0.ndim == 1 else p0[b]
         try:
@@ -255,6 +274,7 @@ def bootstrap_intervals(
     def rowwise(stat):
         # scipy passes resamples (B, n) or, for BCa's estimate, the sample (n,)
         def fn(sample, axis=-1):
+            assert axis in (-1, np.ndim(sample) - 1)  # the resampled fibres are the last axis
             rows = np.asarray(sample, dtype=float).reshape(-1, sample.shape[-1])
             return stat(fopd_rows(rows, bins)).reshape(sample.shape[:-1])
 
@@ -264,10 +284,7 @@ def bootstrap_intervals(
         # the fit depends on the bin counts only: the n jackknife samples of BCa give
         # at most `bins` distinct histograms, each fitted once
         uniq, inverse = np.unique(pdf, axis=0, return_inverse=True)
-        x = fit_gaussian_rows(centres, uniq, start=start)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            an = gaussian_offset(0.0, *x.T) / gaussian_offset(90.0, *x.T)
-        return an[inverse.ravel()]
+        return _anisotropy(fit_gaussian_rows(centres, uniq, start=start))[inverse.ravel()]
 
     def hist_anisotropy(pdf):
         return histogram_anisotropy_rows(centres, pdf)

@@ -174,11 +174,11 @@ def population_parts(case: Case, jobs: list, workers: int) -> dict:
     """How many parts each population of ``jobs`` is simulated in, by
     :func:`population_weight`: whole, unless one worker would be left running after the
     others finish. Then the population with the costliest unit gets one part more, until the
-    predicted makespan is within ``BALANCE_TOLERANCE`` of the ideal or no split helps; the
-    split with the shortest makespan found, and of those the fewest parts, is returned.
-    (The paper case's ten populations balance whole on 2 and 4 workers; two populations of
-    cost 2:1 on 2 workers go in 4 and 2 parts.) Never more parts than fibres in one release
-    grid; 1 with one worker."""
+    predicted makespan is within ``BALANCE_TOLERANCE`` of the ideal, or ``4 * workers``
+    parts have been added; the split with the shortest makespan found, and of those the
+    fewest parts, is returned. (The paper case's ten populations balance whole on 2-4
+    workers; two populations of cost 2:1 on 2 workers go in 2 parts each.) Never more parts
+    than fibres in one release grid; 1 with one worker."""
     parts = {j: 1 for j in jobs}
     if workers <= 1 or not jobs:
         return parts
@@ -257,8 +257,6 @@ def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = Tru
     """
     from foam_cases.procs import worker_init
 
-    from .runfolder import StageError
-
     run_id = _stage_run_id(work)
     order = [population_name(*j) for j in population_jobs(case)]
     if len(set(order)) != len(order):
@@ -274,8 +272,16 @@ def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = Tru
             )
     else:
         _run_pooled(case, flow_dir, work, jobs, workers, progress, run_id, worker_init)
+    return finish_stage(case, flow_dir, work, collect_summaries(work, order, run_id))
+
+
+def collect_summaries(work: Path, names: list[str], run_id: str) -> dict:
+    """The summaries of populations ``names`` written into ``work`` by the attempt
+    ``run_id`` (StageError if one is missing, unreadable or another run's)."""
+    from .runfolder import StageError
+
     out = {}
-    for name in order:
+    for name in names:
         path = work / name / "summary.json"
         try:
             s = json.loads(path.read_text())
@@ -284,7 +290,7 @@ def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = Tru
         if s.get("run_id") != run_id or s.get("population") != name:
             raise StageError(f"fibres: {path} was not written by this run; not accepted")
         out[name] = s
-    return finish_stage(case, flow_dir, work, out)
+    return out
 
 
 def _run_pooled(

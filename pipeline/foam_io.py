@@ -137,10 +137,11 @@ def load_flow_cached(
 ) -> StructuredFieldFlow:
     """:func:`load_flow` of the latest time, kept for the next call in this process with the
     same arguments while no file of the case changed (:func:`case_signature`): a worker
-    running several populations in one flow parses its ASCII fields once per kind (mean
-    flow; with the turbulence fields), not once per population (1.6-5 s each on the paper
-    mesh). The flow object is shared: its only state is the interpolator's search hints,
-    which change where a search starts, not what it finds."""
+    running several populations in one flow parses its ASCII fields once per set of
+    arguments (the fibre stage asks for one: with the turbulence fields when the case has
+    turbulent populations), not once per population (1.6-5 s each on the paper mesh). The
+    flow object is shared: its only state is the interpolator's search hints, which change
+    where a search starts, not what it finds."""
     d = Path(case_dir).resolve()
     sig = case_signature(d)
     return _load_flow_once(str(d), tuple(extra_fields), near_wall, viscosity, sig)

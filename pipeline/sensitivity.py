@@ -113,7 +113,7 @@ def _turbulent_fibres(
 
     from foam_cases.procs import worker_init
 
-    from .fibres_stage import _population_job, _run_pooled
+    from .fibres_stage import _population_job, _run_pooled, collect_summaries
     from .populations import population_name, population_weight
     from .stages import fibres_hash
 
@@ -134,10 +134,7 @@ def _turbulent_fibres(
         else:
             costliest = sorted(jobs, key=lambda j: -population_weight(case, j))
             _run_pooled(case, flow_dir, work, costliest, workers, progress, run_id, worker_init)
-        out = {}
-        for job in jobs:
-            name = population_name(*job)
-            out[name] = json.loads((work / name / "summary.json").read_text())
+        out = collect_summaries(work, [population_name(*j) for j in jobs], run_id)
         (work / "populations.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
 

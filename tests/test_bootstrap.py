@@ -82,7 +82,7 @@ def test_batched_fit_recovers_a_gaussian_exactly_and_respects_the_bounds():
 def test_batched_fit_matches_scipy_curve_fit_on_bootstrap_resamples():
     """The independent solver (scipy's trust-region reflective, numerical Jacobian) stops at
     xtol 1e-8; the batch, iterated to round-off, must reach the same optimum: an equal or
-    lower cost and the same anisotropy Psi(0)/Psi(90) to 1e-3 (a wrong Jacobian column
+    lower cost and the same anisotropy Psi(0)/Psi(90) to 5e-4 (a wrong Jacobian column
     leaves rows unconverged or at another point)."""
     import warnings
 
@@ -105,4 +105,59 @@ def test_batched_fit_matches_scipy_curve_fit_on_bootstrap_resamples():
     assert np.all(cost[ok] <= cost_ref[ok] * (1 + 1e-9))
     an = gaussian_offset(0.0, *x.T) / gaussian_offset(90.0, *x.T)
     an_ref = gaussian_offset(0.0, *ref.T) / gaussian_offset(90.0, *ref.T)
-    np.testing.assert_allclose(an[ok], an_ref[ok], rtol=1e-3)
+    np.testing.assert_allclose(an[ok], an_ref[ok], rtol=5e-4)
+
+
+def _curve_fits(c, rows, p0):
+    import warnings
+
+    from scipy.optimize import curve_fit
+
+    from fibre_core.gaussian_fit import LOWER, UPPER
+    from fibre_core.orientation import gaussian_offset
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.array(
+            [curve_fit(gaussian_offset, c, r, p0=p0, bounds=(LOWER, UPPER), maxfev=20000)[0]
+             for r in rows]
+        )  # fmt: skip
+
+
+def test_nearly_flat_fopds_and_unconverged_rows_are_fitted_by_curve_fit(monkeypatch):
+    """Where the batch is not trusted (a start with Psi(0)/Psi(90) < 3: several local
+    minima) or has not converged, the rows are scipy's fits from the same start, exactly."""
+    from fibre_core import gaussian_fit
+    from fibre_core.orientation import (
+        BATCH_MIN_ANISOTROPY,
+        fit_gaussian,
+        fit_gaussian_rows,
+        fopd,
+        fopd_rows,
+    )
+
+    rng = np.random.default_rng(8)
+    a = rng.uniform(-90.0, 90.0, 300)  # isotropic
+    c, p = fopd(a, 18)
+    start = fit_gaussian(c, p)
+    assert start.anisotropy < BATCH_MIN_ANISOTROPY
+    rows = fopd_rows(a[rng.integers(0, a.size, (20, a.size))], 18)
+    p0 = [max(start.amplitude, 1e-9), start.mean_deg, max(start.sigma_deg, 0.6), start.offset]
+    np.testing.assert_array_equal(fit_gaussian_rows(c, rows, start), _curve_fits(c, rows, p0))
+    # a peaked FOPD whose batch is cut after one iteration: every row falls back
+    c, p, rows = _resamples(10)
+    start = fit_gaussian(c, p)
+    assert start.anisotropy > BATCH_MIN_ANISOTROPY
+    monkeypatch.setattr(gaussian_fit, "MAX_ITERATIONS", 1)
+    p0 = [start.amplitude, start.mean_deg, start.sigma_deg, start.offset]
+    np.testing.assert_array_equal(fit_gaussian_rows(c, rows, start), _curve_fits(c, rows, p0))
+
+
+def test_a_histogram_with_no_finite_cost_is_not_reported_converged():
+    from fibre_core.gaussian_fit import fit_gaussian_batch
+
+    c = np.linspace(-85.0, 85.0, 18)
+    pdf = np.full((2, 18), 1.0 / 180.0)
+    pdf[1, 3] = np.nan
+    _, ok = fit_gaussian_batch(c, pdf, np.array([0.01, 0.0, 30.0, 0.001]))
+    assert ok.tolist() == [True, False]

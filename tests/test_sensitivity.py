@@ -8,7 +8,7 @@ from fibre_core.flows import ContractionFlow
 from fibre_core.turbulence import rotary_diffusivity
 from pipeline import peclet
 from pipeline.cli import main
-from pipeline.config import ConfigError, build_case, load_case
+from pipeline.config import ConfigError, load_case, with_overrides
 from pipeline.sensitivity import (
     check_ranges,
     default_ranges,
@@ -243,7 +243,9 @@ def test_an_interrupted_sweep_kills_its_running_populations(monkeypatch, tmp_pat
     # Ctrl-C / SIGTERM while populations run: the pool's workers are killed, not waited for
     # (the sweep runs its populations through the fibre stage's pool)
     from foam_cases.procs import worker_init
-    from pipeline import fibres_stage
+    from pipeline import fibres_stage, sensitivity
+    from pipeline.runfolder import RunFolder
+    from pipeline.stages import fibres_hash
 
     stopped = []
 
@@ -259,8 +261,10 @@ def test_an_interrupted_sweep_kills_its_running_populations(monkeypatch, tmp_pat
 
     monkeypatch.setattr(fibres_stage, "ProcessPoolExecutor", Pool)
     monkeypatch.setattr(fibres_stage, "_stop_workers", stopped.append)
-    case = build_case({})
-    jobs = [(1e-3, "rigid", True, False), (2e-3, "rigid", True, False)]
+    case = with_overrides(load_case("cases/smoke.toml"), "fibres", workers=2)
+    rf = RunFolder(case, tmp_path / "runs", overrides={"sensitivity": "base"})
     with pytest.raises(KeyboardInterrupt):
-        fibres_stage._run_pooled(case, tmp_path, tmp_path, jobs, 2, False, "id", worker_init)
-    assert len(stopped) == 1 and stopped[0].kwargs["initializer"].__name__ == "worker_init"
+        sensitivity._turbulent_fibres(case, rf, tmp_path / "flow", False)
+    assert len(stopped) == 1 and stopped[0].kwargs["initializer"] is worker_init
+    assert not rf.is_done("fibres", fibres_hash(case))
+    assert not (rf.path("fibres") / "populations.json").exists()
