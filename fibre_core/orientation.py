@@ -35,20 +35,18 @@ def fopd(alpha_deg: np.ndarray, bins: int = 18) -> tuple[np.ndarray, np.ndarray]
     centres : (bins,) array, deg
     pdf : (bins,) array, 1/deg; ``sum(pdf) * (180 / bins) == 1``.
     """
-    a = np.asarray(alpha_deg, dtype=float)
+    a = np.asarray(alpha_deg, dtype=float).ravel()
     if a.size == 0:
         raise ValueError("no fibre angles to build a FOPD from")
     edges = np.linspace(-90.0, 90.0, bins + 1)
-    counts, _ = np.histogram(a, bins=edges)
-    width = 180.0 / bins
-    return 0.5 * (edges[:-1] + edges[1:]), counts / (a.size * width)
+    return 0.5 * (edges[:-1] + edges[1:]), fopd_rows(a[None, :], bins)[0]
 
 
 def fopd_rows(alpha_deg: np.ndarray, bins: int = 18) -> np.ndarray:
     """:func:`fopd`'s pdf of every row of ``alpha_deg (B, n)`` (deg), ``(B, bins)`` 1/deg.
 
-    The same bins as ``np.histogram`` (half-open, the last one closed at 90 deg), so the
-    rows equal :func:`fopd` of each row to the last bit.
+    The bins of ``np.histogram`` over ``bins + 1`` equal edges on [-90, 90] (half-open, the
+    last one closed at 90 deg; angles outside are not counted), row by row.
     """
     a = np.atleast_2d(np.asarray(alpha_deg, dtype=float))
     edges = np.linspace(-90.0, 90.0, bins + 1)

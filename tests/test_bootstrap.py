@@ -44,9 +44,11 @@ def test_rows_of_the_fopd_and_histogram_anisotropy_equal_the_single_ones():
     rows = fopd_rows(a, 18)
     c = fopd(a[0], 18)[0]
     ratio = histogram_anisotropy_rows(c, rows)
+    edges = np.linspace(-90.0, 90.0, 19)
     for k in range(a.shape[0]):
         p = fopd(a[k], 18)[1]
-        assert np.array_equal(rows[k], p)
+        counts = np.histogram(a[k], bins=edges)[0]
+        assert np.array_equal(rows[k], p) and np.array_equal(p, counts / (a.shape[1] * 10.0))
         ends = 0.5 * (p[0] + p[-1])  # Psi(0): the two bins at +-5 deg; Psi(90): the end bins
         assert ratio[k] == (0.5 * (p[8] + p[9]) / ends if ends > 0 else np.inf)
     assert ratio[1] == np.inf
