@@ -255,24 +255,33 @@ def run_populations(case: Case, flow_dir: Path, work: Path, progress: bool = Tru
     and ``populations.json`` is assembled from the summaries they wrote, each checked to
     carry this attempt's run id.
     """
-    from foam_cases.procs import worker_init
-
-    run_id = _stage_run_id(work)
     order = [population_name(*j) for j in population_jobs(case)]
     if len(set(order)) != len(order):
         raise ConfigError("fibres.lengths", f"populations listed twice: {order}")
     jobs = population_jobs(case)
-    jobs.sort(key=lambda j: -population_weight(case, j))  # the costliest first
-    workers = case.fibres.workers or (os.cpu_count() or 1)
-    workers = max(1, min(workers, len(jobs)))
+    workers = max(1, min(case.fibres.workers or (os.cpu_count() or 1), len(jobs)))
+    return finish_stage(
+        case, flow_dir, work, run_jobs(case, flow_dir, work, jobs, workers, progress)
+    )
+
+
+def run_jobs(case: Case, flow_dir: Path, work: Path, jobs: list, workers: int, progress) -> dict:
+    """The populations ``jobs`` (of :func:`population_jobs`) into ``work``: one after the
+    other with one worker, else costliest first in ``workers`` spawned processes (in parts
+    where that balances them, :func:`_run_pooled`). Returns their summaries by name, each
+    checked to be this attempt's (:func:`collect_summaries`)."""
+    from foam_cases.procs import worker_init
+
+    run_id = _stage_run_id(work)
     if workers == 1:
         for length, stiffness, turb, three_d in jobs:
             _population_job(
                 case, flow_dir, work, length, stiffness, turb, three_d, progress, 0, run_id
             )
     else:
-        _run_pooled(case, flow_dir, work, jobs, workers, progress, run_id, worker_init)
-    return finish_stage(case, flow_dir, work, collect_summaries(work, order, run_id))
+        costliest = sorted(jobs, key=lambda j: -population_weight(case, j))
+        _run_pooled(case, flow_dir, work, costliest, workers, progress, run_id, worker_init)
+    return collect_summaries(work, [population_name(*j) for j in jobs], run_id)
 
 
 def collect_summaries(work: Path, names: list[str], run_id: str) -> dict:

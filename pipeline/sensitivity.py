@@ -111,10 +111,7 @@ def _turbulent_fibres(
     run); the parts combine to the whole population's results to the last bit."""
     import os
 
-    from foam_cases.procs import worker_init
-
-    from .fibres_stage import _population_job, _run_pooled, collect_summaries
-    from .populations import population_name, population_weight
+    from .fibres_stage import run_jobs
     from .stages import fibres_hash
 
     h = fibres_hash(case)
@@ -125,16 +122,7 @@ def _turbulent_fibres(
     jobs = [(L, k, True, False) for L in f.lengths for k in f.turbulent_dispersion]
     workers = max(1, min(f.workers or (os.cpu_count() or 1), 2 * len(jobs)))
     with rf.stage("fibres", h) as work:
-        from .runfolder import RUN_ID
-
-        run_id = (work / RUN_ID).read_text()
-        if workers == 1:
-            for L, k, t, d3 in jobs:
-                _population_job(case, flow_dir, work, L, k, t, d3, progress, 0, run_id)
-        else:
-            costliest = sorted(jobs, key=lambda j: -population_weight(case, j))
-            _run_pooled(case, flow_dir, work, costliest, workers, progress, run_id, worker_init)
-        out = collect_summaries(work, [population_name(*j) for j in jobs], run_id)
+        out = run_jobs(case, flow_dir, work, jobs, workers, progress)
         (work / "populations.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
 
