@@ -3,8 +3,14 @@
 Every OpenFOAM file the pipeline reads or edits goes through these functions:
 fields (``internalField`` uniform or a list, ``boundaryField`` with any nesting),
 ``constant/polyMesh/boundary`` and ``points``. foamlib parses ASCII numbers to
-float64 exactly (and writes them with ``repr``, which round-trips), so nothing
-is lost between OpenFOAM and the fibre core.
+float64 exactly, so nothing is lost from OpenFOAM to the fibre core. The fields the
+pipeline writes for OpenFOAM (the initial velocity, the Reynolds stresses handed from the
+eddy-viscosity run to the Reynolds-stress run) are written in OpenFOAM's binary format, so
+nothing is lost the other way either: OpenFOAM v1912's own ASCII parser is not correctly
+rounded (reading foamlib's ``repr`` text of the paper case's velocity, 15 of 89,204 cells
+came out 1 ulp off), and the binary lists take 0.02 s to write instead of 3 s for the paper
+mesh's 89,204 stress tensors. The solvers write their results in the case's
+``writeFormat`` (ASCII).
 """
 
 from __future__ import annotations
@@ -137,22 +143,41 @@ def _patch_values(bf, path: Path, patch: str, n_faces: int, ncomp: int) -> np.nd
 def set_field_values(
     path: Path, internal=None, patches: dict[str, np.ndarray] | None = None
 ) -> None:
-    """Set ``internalField`` and the ``value`` of some patches of an existing field file."""
+    """Set ``internalField`` and the ``value`` of some patches of an existing field file
+    (rewritten in binary format, see the module's docstring)."""
     with FoamFieldFile(path) as f:
-        if internal is not None:
-            f.internal_field = np.asarray(internal, dtype=float)
-        for patch, value in (patches or {}).items():
-            f.boundary_field[patch]["value"] = np.asarray(value, dtype=float)
+        f["FoamFile"]["format"] = "binary"
+        f.internal_field = (
+            np.asarray(internal, dtype=float) if internal is not None else f.internal_field
+        )
+        patches = patches or {}
+        missing = set(patches) - set(f.boundary_field)
+        if missing:
+            raise ValueError(f"{path}: no patch {sorted(missing)}")
+        scalar = "Scalar" in str(f["FoamFile"].get("class", ""))
+        for patch, entries in f.boundary_field.items():
+            for key, value in entries.items():
+                if isinstance(value, np.ndarray) and (value.ndim == 2 or scalar):
+                    # a list kept from the file: rewritten, so that it is binary as well
+                    if value.ndim == 1 and value.size in (3, 6, 9):
+                        raise ValueError(
+                            f"{path}: patch {patch}: a scalar list of "
+                            f"{value.size} values reads as a uniform tensor"
+                        )
+                    f.boundary_field[patch][key] = value
+            if patch in patches:
+                f.boundary_field[patch]["value"] = np.asarray(patches[patch], dtype=float)
 
 
 def write_field(path: Path, cls: str, dimensions: str, internal, boundary: dict[str, dict]) -> None:
-    """A new field file: ``class`` (``volSymmTensorField``, ...), dimensions, values, patches."""
+    """A new field file: ``class`` (``volSymmTensorField``, ...), dimensions, values, patches
+    (binary format, see the module's docstring)."""
     path = Path(path)
     path.unlink(missing_ok=True)
     with FoamFieldFile(path) as f:
         f["FoamFile"] = {
             "version": 2.0,
-            "format": "ascii",
+            "format": "binary",
             "class": cls,
             "object": path.name,
         }

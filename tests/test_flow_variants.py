@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from foam_cases.case import write_case
+from foam_cases.foamfile import patch_sizes, read_boundary_values
 from foam_cases.solve import OpenFOAMError, check_mesh, import_mesh
 from geometry.contraction import Contraction, resolution_for
 from geometry.mesh import build_mesh
@@ -71,9 +72,9 @@ def test_tabulated_inlet_profile(tmp_path):
     s = flow_summary(tmp_path, "--model", "kEpsilon", flow_keys=f'inlet_profile = "{prof}"\n')
     assert s["converged"] and s["mass_imbalance"] < 1e-3
     assert s["q_in_m3_s"] == pytest.approx(0.024, rel=1e-3)  # the profile carries Q
-    u = (tmp_path / "v" / "flow" / "case" / "0" / "U").read_text()
-    inlet = u[u.index("inlet") : u.index("outlet")]
-    assert "nonuniform List<vector>" in inlet
+    case_dir = tmp_path / "v" / "flow" / "case"
+    u_in = read_boundary_values(case_dir / "0" / "U", "inlet", patch_sizes(case_dir)["inlet"], 3)
+    assert u_in[:, 0].max() / u_in[:, 0].min() > 1.4  # the profile (1.2 - 0.4 y*^2), not uniform
 
 
 def test_broken_mesh_fails_check_mesh(tmp_path):

@@ -15,6 +15,7 @@ from foam_cases.foamfile import (
     read_boundary_values,
     read_field,
     read_internal_field,
+    set_field_values,
     set_patch_types,
     write_field,
 )
@@ -171,3 +172,32 @@ def test_pipeline_case_files_round_trip(tmp_path):
     assert np.array_equal(read_internal_field(tmp_path / "0" / "R"), r)
     inlet = read_boundary_values(tmp_path / "0" / "R", "inlet", 3, 6)
     assert inlet[0, 0] == inlet[0, 3] == inlet[0, 5] > 0 and inlet[0, 1] == 0
+
+
+def test_set_field_values_writes_every_list_binary(tmp_path):
+    """The fields the pipeline edits for OpenFOAM go binary, lists kept from the file too
+    (an ASCII list in a binary-format file is what OpenFOAM then fails to read)."""
+    rng = np.random.default_rng(4)
+    path = tmp_path / "0" / "U"
+    path.parent.mkdir()
+    kept = rng.normal(size=(4, 3))
+    path.write_text(
+        HEADER.format(cls="volVectorField", obj="U")
+        + "dimensions [0 1 -1 0 0 0 0];\ninternalField uniform (1 0 0);\nboundaryField\n{\n"
+        + "    inlet { type fixedValue; value uniform (2 0 0); }\n"
+        + "    outlet { type inletOutlet; inletValue uniform (0 0 0); value nonuniform "
+        + "List<vector> 4("
+        + " ".join("({!r} {!r} {!r})".format(*row) for row in kept.tolist())
+        + "); }\n    walls { type noSlip; }\n}\n"
+    )
+    internal = rng.normal(size=(5, 3)) * 1e-3
+    inlet = rng.normal(size=(4, 3))
+    set_field_values(path, internal, {"inlet": inlet})
+    assert FoamFile(path)["FoamFile"]["format"] == "binary"
+    got, faces = read_field(path, {"inlet": 4, "outlet": 4, "walls": 8})
+    assert np.array_equal(got, internal) and np.array_equal(faces["inlet"], inlet)
+    assert np.array_equal(faces["outlet"], kept)  # bit for bit
+    raw = path.read_bytes()
+    assert kept.tobytes() in raw and internal.tobytes() in raw and inlet.tobytes() in raw
+    with pytest.raises(ValueError, match="no patch"):
+        set_field_values(path, None, {"nozzle": inlet})
