@@ -141,6 +141,61 @@ def run(cmd, case_dir: Path, log_name: str, on_line=None) -> Path:
     return log
 
 
+class Background:
+    """A utility running beside the pipeline (:func:`start`): :meth:`wait` for it (raises
+    OpenFOAMError as :func:`run` does), or :meth:`stop` it."""
+
+    def __init__(self, cmd, case_dir: Path, log_name: str):
+        self.log = Path(case_dir) / f"log.{log_name}"
+        self.cmd = [str(c) for c in cmd]
+        self._cwd = _foam_cwd(case_dir)
+        cwd = self._cwd.__enter__()
+        self._fh = open(self.log, "w")
+        self._fh.write("$ " + shlex.join(self.cmd) + "\n")
+        self._fh.flush()
+        env = foam_env()
+        env["PWD"] = str(cwd)
+        try:
+            self.proc = procs.popen(
+                self.cmd, cwd=cwd, stdout=self._fh, stderr=subprocess.STDOUT, env=env
+            )
+        except FileNotFoundError as exc:
+            self._close()
+            raise OpenFOAMError(f"{INSTALL_HINT} ({self.cmd[0]} not found)") from exc
+        except BaseException:
+            self._close()
+            raise
+
+    def _close(self) -> None:
+        self._fh.close()
+        self._cwd.__exit__(None, None, None)
+
+    def wait(self) -> Path:
+        try:
+            code = self.proc.wait()
+        except BaseException:
+            self.stop()
+            raise
+        self._close()
+        if code != 0:
+            last = "\n    ".join(self.log.read_text(errors="replace").splitlines()[-20:])
+            raise OpenFOAMError(
+                f"{self.cmd[0]} failed (exit {code}); log {self.log}; last lines:\n    {last}"
+            )
+        return self.log
+
+    def stop(self) -> None:
+        procs.stop(self.proc)
+        if not self._fh.closed:
+            self._close()
+
+
+def start(cmd, case_dir: Path, log_name: str) -> Background:
+    """Start ``cmd`` in ``case_dir`` without waiting (log ``log.<log_name>``); it dies with
+    this process, like :func:`run`'s commands."""
+    return Background(cmd, case_dir, log_name)
+
+
 def import_mesh(msh: Path, case_dir: Path) -> dict:
     """gmshToFoam, patch types (walls: wall, frontAndBack: empty), checkMesh (must pass)."""
     require_openfoam()

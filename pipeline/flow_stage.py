@@ -142,12 +142,17 @@ def run_flow(case: Case, mesh_dir: Path, work: Path, progress: bool = True) -> d
     converged, reason = _judge(res, mon, fl.residual_tolerance)
     if not converged:
         raise FlowError(f"flow stage: {reason}; logs in {cdir}")
-    foam.run(["postProcess", "-func", "writeCellCentres", "-time", last], cdir, "C")
-    foam.run(["postProcess", "-func", "grad(U)", "-time", last], cdir, "gradU")
-    foam.run(["foamToVTK", "-time", last], cdir, "foamToVTK")
+    foam.run(["postProcess", "-funcs", "(writeCellCentres grad(U))", "-time", last], cdir, "C")
+    # the VTK files (ParaView) are written while the solution is post-processed here
+    vtk = foam.start(["foamToVTK", "-time", last], cdir, "foamToVTK")
+    try:
+        summary = post_process(case, cdir, work)
+    except BaseException:
+        vtk.stop()
+        raise
+    vtk.wait()
     (cdir / "case.foam").touch()
     wall = time.perf_counter() - t0
-    summary = post_process(case, cdir, work)
     summary.update(
         {
             "converged": True,

@@ -470,6 +470,23 @@ def test_external_commands_die_with_their_parent(tmp_path):
     assert not _pids_alive([child])
 
 
+def test_a_background_utility_is_waited_for_or_stopped(tmp_path):
+    """``foam_cases.solve.start`` (foamToVTK beside the post-processing): a failure is
+    raised at ``wait`` with its log; ``stop`` ends it and its children at once."""
+    from foam_cases.solve import OpenFOAMError, start
+
+    bad = start(["sh", "-c", "echo converting; exit 3"], tmp_path, "bad")
+    with pytest.raises(OpenFOAMError, match=r"exit 3.*log\.bad[\s\S]*converting"):
+        bad.wait()
+    assert start(["sh", "-c", "echo fine"], tmp_path, "ok").wait().read_text().endswith("fine\n")
+    slow = start(["sh", "-c", "sleep 60 & sleep 60"], tmp_path, "slow")
+    t0 = time.monotonic()
+    slow.stop()
+    assert slow.proc.poll() is not None and time.monotonic() - t0 < 10
+    with pytest.raises(OpenFOAMError, match="not installed"):
+        start(["no-such-foam-utility"], tmp_path, "missing")
+
+
 # -- 3. Ctrl-C after gmsh ---------------------------------------------------------------------
 
 
