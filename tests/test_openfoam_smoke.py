@@ -349,7 +349,8 @@ def test_relative_runs_folder(tmp_path, monkeypatch):
 def test_a_worker_reads_the_flow_once_while_its_files_are_unchanged(smoke_run, tmp_path):
     """``load_flow_cached`` (each fibre-stage worker) parses a flow once per kind, reads it
     again when a file of the case changes, and a population run in the shared flow object
-    after another population gives the stage's results to the last digit."""
+    after another population gives the numbers of the same population in a fresh flow
+    object to the last digit (mean flow and turbulent)."""
     from pipeline.fibres_stage import run_population
     from pipeline.foam_io import load_flow, load_flow_cached
 
@@ -372,25 +373,22 @@ def test_a_worker_reads_the_flow_once_while_its_files_are_unchanged(smoke_run, t
     fresh = load_flow(case_dir, ("R", "epsilon"))
     for a, b in zip(again.evaluate(pts), fresh.evaluate(pts), strict=True):
         np.testing.assert_array_equal(a, b)
-    # a population in a flow object another population used: the stage's numbers
+    # a population in a flow object another population used (the interpolator's cell
+    # hints, the wall segments' guesses): the states of a fresh flow object, to the bit
+    # (``part=(0, 1)``: the simulation without the statistics, which would take most of
+    # this test's time in curve_fit for such small populations' flat FOPDs)
     case = load_case(SMOKE)
-    stage = json.loads((root / "fibres" / "populations.json").read_text())
-    used = load_flow_cached(root / "flow" / "case", near_wall=case.fibres.near_wall_velocity,
-                            viscosity=case.flow.viscosity)  # fmt: skip
-    # the population before: a small one (6 fibres) exercises the shared object as well
     small = with_overrides(case, "fibres", spanwise_positions=3, orientations=2)
-    run_population(small, used, 2e-3, "rigid", False, 0)
-    _, summary, _ = run_population(case, used, 1e-3, "rigid", False, 0)
-    ref = stage["L1mm-rigid"]
-    for key in ("order_parameter_out", "anisotropy", "steps", "n_tracked", "min_wall_gap_m"):
-        assert summary[key] == ref[key], key
-    used = load_flow_cached(root / "flow" / "case", ("R", "epsilon"),
-                            case.fibres.near_wall_velocity, case.flow.viscosity)  # fmt: skip
-    run_population(small, used, 2e-3, "rigid", False, 0, turbulent=True)
-    _, summary, _ = run_population(case, used, 1e-3, "rigid", False, 0, turbulent=True)
-    ref = stage["L1mm-rigid-turbulent"]
-    for key in ("order_parameter_out", "anisotropy", "steps", "n_tracked", "min_wall_gap_m"):
-        assert summary[key] == ref[key], key
+    kw = {"near_wall": case.fibres.near_wall_velocity, "viscosity": case.flow.viscosity}
+    for extra, turbulent in (((), False), (("R", "epsilon"), True)):
+        used = load_flow_cached(root / "flow" / "case", extra, **kw)
+        new = load_flow(root / "flow" / "case", extra, **kw)
+        ref = run_population(small, new, 1e-3, "rigid", False, turbulent=turbulent, part=(0, 1))[2]
+        run_population(small, used, 2e-3, "rigid", False, turbulent=turbulent, part=(0, 1))
+        got = run_population(small, used, 1e-3, "rigid", False, turbulent=turbulent, part=(0, 1))[2]
+        assert got.steps == ref.steps > 0
+        for key in ("r_centre", "r_dir", "r_vel", "r_omega", "status", "t_stop", "wall_touches"):
+            np.testing.assert_array_equal(getattr(got.state, key), getattr(ref.state, key), key)
 
 
 def test_a_population_in_parts_in_two_workers_is_the_stages_whole_population(smoke_run, tmp_path):
