@@ -11,6 +11,8 @@ CASE   ?= cases/headbox.toml
 SMOKE  ?= cases/smoke.toml
 RUNS   ?= runs
 NP     ?=
+# test processes (pytest-xdist; one per core by default, 0: the suite in this process)
+TEST_JOBS ?= auto
 SWEEP  ?= sweeps/fibre_length.toml
 SCHEDULER ?=
 WORKERS ?=
@@ -39,7 +41,7 @@ openfoam:
 	fi
 
 test: setup openfoam
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 run: setup openfoam
 	$(VPY) -m pipeline --runs $(RUNS) run --case $(CASE) $(NPARG)
