@@ -268,8 +268,14 @@ def _stage_command(args, case, rf, stages) -> int:
         from .report import write_report
 
         if args.command == "run":
-            stages.run_fibres(case, rf, force=args.force, progress=progress)
-            stages.run_figures(case, rf, force=args.force)
-            stages.run_validation(rf, force=args.force)
+            validation = stages.BackgroundValidation(rf, force=args.force)
+            try:
+                stages.run_fibres(
+                    case, rf, force=args.force, progress=progress, after_flow=validation.start
+                )
+                stages.run_figures(case, rf, force=args.force)
+                stages.run_validation(rf, force=args.force, background=validation)
+            finally:
+                validation.close()
         print(write_report(case, rf.root))
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import shutil
 import signal
 import threading
 from pathlib import Path
@@ -176,11 +177,13 @@ def run_fibres(
     force: bool = False,
     progress: bool = True,
     upstream: bool = True,
+    after_flow=None,
 ) -> Path:
     """Fibre stage: the paper's release experiment in the CFD field -> ``fibres/``.
 
     ``upstream=False`` (the ``fibres`` command) requires a finished, converged flow
-    stage instead of running it.
+    stage instead of running it. ``after_flow()`` is called once the flow is done (and
+    the kernels' background compile stopped), before the fibres.
     """
     from .fibres_stage import run_populations
     from .preflight import check_fibre_inputs
@@ -208,6 +211,8 @@ def run_fibres(
     summary = json.loads((flow_dir / "summary.json").read_text())
     if not summary.get("converged"):
         raise StageError(f"fibres: the flow in {flow_dir} is not converged")
+    if after_flow is not None:
+        after_flow()
     if not force and rf.is_done("fibres", h):
         log.info("fibres: up to date (%s)", rf.path("fibres"))
         return rf.path("fibres")
@@ -237,16 +242,90 @@ def _start_kernel_warmup():
     )
 
 
-def run_validation(rf: RunFolder, force: bool = False) -> Path:
-    """Fibre model against theory (Figs. 8, 9 analogs) -> ``validation/`` of the run."""
+def run_validation(rf: RunFolder, force: bool = False, background=None) -> Path:
+    """Fibre model against theory (Figs. 8, 9 analogs) -> ``validation/`` of the run.
+
+    ``background``: a :class:`BackgroundValidation` of this run; its files are taken
+    when it computed them with this code, else the validation is computed here."""
     from .validate import write_all
 
     h = validation_hash()
     if not force and rf.is_done("validation", h):
         return rf.path("validation")
     with rf.stage("validation", h) as work:
-        write_all(work)
+        done = background.collect(h) if background is not None else None
+        if done is None:
+            write_all(work)
+        else:
+            for item in sorted(done.iterdir()):
+                shutil.move(item, work / item.name)
     return rf.path("validation")
+
+
+def _validation_child(out: str, log_path: str, parent: int, target) -> None:
+    """Body of the background validation (a spawned process at nice 19)."""
+    import os
+    import sys
+
+    from foam_cases.procs import worker_init
+
+    worker_init(parent)  # dies with the run, leaves Ctrl-C to it
+    os.nice(19)
+    sys.stdout = sys.stderr = open(log_path, "w")  # a failure is told by the foreground
+    target(Path(out))
+
+
+class BackgroundValidation:
+    """The validation stage computed beside the fibre stage, into a scratch folder, by a
+    process at nice 19: it takes the cores only when the fibre workers leave one idle
+    (the last populations, the stage's figures, the figures stage), so ``run`` does not
+    wait for it afterwards. The run folder's books stay with this process:
+    :func:`run_validation` takes the files only from a child that finished with the code
+    whose hash it started with, and computes them itself otherwise. :meth:`close` stops
+    the child and removes the scratch folder (``target``: for tests)."""
+
+    def __init__(self, rf: RunFolder, force: bool = False, target=None):
+        self.rf, self.force, self.target = rf, force, target
+        self.proc = self.scratch = self.hash = None
+
+    def start(self) -> None:
+        import multiprocessing
+        import os
+        import tempfile
+
+        from .validate import write_all
+
+        h = validation_hash()
+        if self.proc is not None or (not self.force and self.rf.is_done("validation", h)):
+            return
+        self.hash = h
+        self.scratch = Path(tempfile.mkdtemp(prefix="headbox-validation-"))
+        (self.scratch / "out").mkdir()
+        ctx = multiprocessing.get_context("spawn")
+        args = (str(self.scratch / "out"), str(self.scratch / "log"), os.getpid())
+        self.proc = ctx.Process(
+            target=_validation_child, args=(*args, self.target or write_all), daemon=True
+        )
+        self.proc.start()
+        log.info("validation: computed in the background, beside the fibres")
+
+    def collect(self, h: str) -> Path | None:
+        """The finished files (after waiting for the child), or None: not started, failed,
+        or started with other code than ``h``."""
+        if self.proc is None:
+            return None
+        self.proc.join()
+        ok = self.proc.exitcode == 0 and self.hash == h
+        if not ok:
+            log.info("validation: the background run did not finish; computed now")
+        return self.scratch / "out" if ok else None
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        if self.scratch is not None:
+            shutil.rmtree(self.scratch, ignore_errors=True)
 
 
 def run_figures(case: Case, rf: RunFolder, force: bool = False) -> Path:

@@ -158,3 +158,94 @@ def test_a_failed_flow_stops_the_background_compile(tmp_path, monkeypatch):
     with pytest.raises(StageError, match="diverged"):
         stages.run_fibres(case, RunFolder(case, tmp_path / "runs"), progress=False)
     assert events == ["start", "flow", "stop p"]
+
+
+# -- the validation stage computed beside the fibres (pipeline.stages.BackgroundValidation)
+
+
+def _fake_validation(out):
+    (out / "shear").mkdir()
+    (out / "shear" / "periods.csv").write_text("n,period\n")
+    (out / "validation.json").write_text('{"by": "background"}')
+
+
+def _failing_validation(out):
+    raise RuntimeError("the background validation broke")
+
+
+def _slow_validation(out):
+    import time
+
+    time.sleep(120)
+
+
+def _foreground(work):
+    (work / "validation.json").write_text('{"by": "foreground"}')
+
+
+def _validation_setup(tmp_path, monkeypatch):
+    from pipeline import stages, validate
+    from pipeline.config import load_case
+    from pipeline.runfolder import RunFolder
+
+    monkeypatch.setattr(validate, "write_all", _foreground)
+    rf = RunFolder(load_case(ROOT / "cases" / "smoke.toml"), tmp_path / "runs")
+    return stages, rf
+
+
+def test_the_background_validation_is_taken_by_the_stage(tmp_path, monkeypatch):
+    stages, rf = _validation_setup(tmp_path, monkeypatch)
+    bg = stages.BackgroundValidation(rf, target=_fake_validation)
+    bg.start()
+    out = stages.run_validation(rf, background=bg)
+    bg.close()
+    assert json.loads((out / "validation.json").read_text()) == {"by": "background"}
+    assert (out / "shear" / "periods.csv").is_file()
+    assert rf.is_done("validation", stages.validation_hash())  # books kept by the stage
+    assert not bg.scratch.exists()
+    again = stages.BackgroundValidation(rf, target=_fake_validation)
+    again.start()  # up to date: nothing started
+    assert again.proc is None
+
+
+def test_a_failed_or_stale_background_validation_is_computed_in_the_foreground(
+    tmp_path, monkeypatch
+):
+    stages, rf = _validation_setup(tmp_path, monkeypatch)
+    bg = stages.BackgroundValidation(rf, target=_failing_validation)
+    bg.start()
+    out = stages.run_validation(rf, background=bg)
+    bg.close()
+    assert json.loads((out / "validation.json").read_text()) == {"by": "foreground"}
+    stages2, rf2 = _validation_setup(tmp_path / "b", monkeypatch)
+    bg = stages2.BackgroundValidation(rf2, target=_fake_validation)
+    bg.start()
+    bg.hash = "other code"  # the validation's code changed while it ran
+    out = stages2.run_validation(rf2, background=bg)
+    bg.close()
+    assert json.loads((out / "validation.json").read_text()) == {"by": "foreground"}
+
+
+def test_closing_stops_a_running_background_validation(tmp_path, monkeypatch):
+    import time
+
+    stages, rf = _validation_setup(tmp_path, monkeypatch)
+    bg = stages.BackgroundValidation(rf, target=_slow_validation)
+    bg.start()
+    t0 = time.monotonic()
+    bg.close()
+    assert not bg.proc.is_alive() and time.monotonic() - t0 < 10
+    assert not bg.scratch.exists() and not rf.path("validation").exists()
+
+
+def test_run_starts_the_background_validation_once_the_flow_is_done(tmp_path, monkeypatch):
+    from pipeline.config import load_case
+    from pipeline.runfolder import RunFolder
+
+    case = load_case(ROOT / "cases" / "smoke.toml")
+    stages, events = _stub_stages(monkeypatch, tmp_path)
+    stages.run_fibres(
+        case, RunFolder(case, tmp_path / "runs"), progress=False,
+        after_flow=lambda: events.append("validation"),
+    )  # fmt: skip
+    assert events == ["start", "flow", "stop p", "validation", "fibres"]
