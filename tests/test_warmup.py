@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = r"""
@@ -148,7 +150,6 @@ def test_run_compiles_in_the_background_only_while_a_flow_is_solved_for_new_fibr
 
 
 def test_a_failed_flow_stops_the_background_compile(tmp_path, monkeypatch):
-    import pytest
 
     from pipeline.config import load_case
     from pipeline.runfolder import RunFolder, StageError
@@ -208,20 +209,16 @@ def test_the_background_validation_is_taken_by_the_stage(tmp_path, monkeypatch):
     assert again.proc is None
 
 
+@pytest.mark.parametrize("target, stale", [(_failing_validation, False), (_fake_validation, True)])
 def test_a_failed_or_stale_background_validation_is_computed_in_the_foreground(
-    tmp_path, monkeypatch
+    tmp_path, monkeypatch, target, stale
 ):
     stages, rf = _validation_setup(tmp_path, monkeypatch)
-    bg = stages.BackgroundValidation(rf, target=_failing_validation)
+    bg = stages.BackgroundValidation(rf, target=target)
     bg.start()
+    if stale:
+        bg.hash = "other code"  # the validation's code changed while it ran
     out = stages.run_validation(rf, background=bg)
-    bg.close()
-    assert json.loads((out / "validation.json").read_text()) == {"by": "foreground"}
-    stages2, rf2 = _validation_setup(tmp_path / "b", monkeypatch)
-    bg = stages2.BackgroundValidation(rf2, target=_fake_validation)
-    bg.start()
-    bg.hash = "other code"  # the validation's code changed while it ran
-    out = stages2.run_validation(rf2, background=bg)
     bg.close()
     assert json.loads((out / "validation.json").read_text()) == {"by": "foreground"}
 
