@@ -165,8 +165,14 @@ def results(root: Path) -> dict:
 
 def reference(runs: Path, case: Path, np_: int) -> tuple[Path, dict, float]:
     root = runs / "faults"
-    if (root / "report.md").is_file():  # an earlier invocation's, with the same code
-        return root, json.loads((root / "timings.json").read_text()), 0.0
+    if (root / "report.md").is_file():
+        # an earlier invocation's: kept only if the pipeline finds every compared stage up
+        # to date for this code and case (else its results are not this code's)
+        check = subprocess.run(command(runs, case, np_), cwd=ROOT, capture_output=True, text=True)
+        if check.returncode == 0 and all(
+            f"{st}: up to date" in check.stderr for st in ("mesh", "flow", "fibres")
+        ):
+            return root, json.loads((root / "timings.json").read_text()), 0.0
     shutil.rmtree(runs, ignore_errors=True)
     t0 = time.perf_counter()
     tag = uuid.uuid4().hex
