@@ -145,28 +145,33 @@ def set_field_values(
 ) -> None:
     """Set ``internalField`` and the ``value`` of some patches of an existing field file
     (rewritten in binary format, see the module's docstring)."""
+    patches = patches or {}
     with FoamFieldFile(path) as f:
-        f["FoamFile"]["format"] = "binary"
-        f.internal_field = (
-            np.asarray(internal, dtype=float) if internal is not None else f.internal_field
-        )
-        patches = patches or {}
+        # every check before the first change: foamlib writes the changes made so far
+        # when the block is left, by an exception too
         missing = set(patches) - set(f.boundary_field)
         if missing:
             raise ValueError(f"{path}: no patch {sorted(missing)}")
         scalar = "Scalar" in str(f["FoamFile"].get("class", ""))
+        kept = []  # lists kept from the file: rewritten, so that they are binary as well
         for patch, entries in f.boundary_field.items():
             for key, value in entries.items():
                 if isinstance(value, np.ndarray) and (value.ndim == 2 or scalar):
-                    # a list kept from the file: rewritten, so that it is binary as well
                     if value.ndim == 1 and value.size in (3, 6, 9):
                         raise ValueError(
                             f"{path}: patch {patch}: a scalar list of "
                             f"{value.size} values reads as a uniform tensor"
                         )
-                    f.boundary_field[patch][key] = value
-            if patch in patches:
-                f.boundary_field[patch]["value"] = np.asarray(patches[patch], dtype=float)
+                    kept.append((patch, key, value))
+        f["FoamFile"]["format"] = "binary"
+        # the internal field is assigned either way, so that a list there is binary too
+        f.internal_field = (
+            np.asarray(internal, dtype=float) if internal is not None else f.internal_field
+        )
+        for patch, key, value in kept:
+            f.boundary_field[patch][key] = value
+        for patch, value in patches.items():
+            f.boundary_field[patch]["value"] = np.asarray(value, dtype=float)
 
 
 def write_field(path: Path, cls: str, dimensions: str, internal, boundary: dict[str, dict]) -> None:

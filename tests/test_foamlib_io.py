@@ -192,6 +192,10 @@ def test_set_field_values_writes_every_list_binary(tmp_path):
     )
     internal = rng.normal(size=(5, 3)) * 1e-3
     inlet = rng.normal(size=(4, 3))
+    ascii_text = path.read_bytes()
+    with pytest.raises(ValueError, match="no patch"):
+        set_field_values(path, internal, {"nozzle": inlet})
+    assert path.read_bytes() == ascii_text  # refused before anything was changed
     set_field_values(path, internal, {"inlet": inlet})
     assert FoamFile(path)["FoamFile"]["format"] == "binary"
     got, faces = read_field(path, {"inlet": 4, "outlet": 4, "walls": 8})
@@ -199,5 +203,3 @@ def test_set_field_values_writes_every_list_binary(tmp_path):
     assert np.array_equal(faces["outlet"], kept)  # bit for bit
     raw = path.read_bytes()
     assert kept.tobytes() in raw and internal.tobytes() in raw and inlet.tobytes() in raw
-    with pytest.raises(ValueError, match="no patch"):
-        set_field_values(path, None, {"nozzle": inlet})
