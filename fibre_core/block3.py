@@ -4,13 +4,41 @@ A general 3x3 matrix is a 9-tuple in row-major order ``(m00, m01, m02, m10, ...,
 a symmetric one the 6-tuple of its upper triangle ``(s00, s01, s02, s11, s12, s22)``,
 a vector a 3-tuple. The functions are inlined by numba into the sweeps, where LLVM
 keeps everything in registers (no scratch arrays). Flops: a multiply-add counts 2.
+
+The sums of products are written with :func:`fma` (``a * b + c`` rounded once, the
+``llvm.fma`` intrinsic: one instruction on a CPU with FMA units), in left-to-right
+order. Explicit, not left to the compiler: numba's ``fastmath={"contract"}`` lets LLVM
+choose where to fuse, and its choice differed between copies of the same kernel (a
+kernel compiled in this process and inlined into its caller, against the copy loaded
+from numba's cache), so the last digits of a run depended on what had been compiled
+before it. ``llvm.fma`` has one exact result wherever it is inlined.
 """
 
 from __future__ import annotations
 
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 _OPTS = dict(cache=True, inline="always", error_model="numpy")
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` with a single rounding (IEEE 754 fusedMultiplyAdd), float64."""
+    sig = types.float64(a, b, c)
+
+    def codegen(context, builder, signature, args):
+        vals = [
+            context.cast(builder, v, t, types.float64)
+            for v, t in zip(args, signature.args, strict=True)
+        ]
+        f64 = ir.DoubleType()
+        fnty = ir.FunctionType(f64, [f64, f64, f64])
+        fn = builder.module.declare_intrinsic("llvm.fma", [f64], fnty)
+        return builder.call(fn, vals)
+
+    return sig, codegen
 
 
 @njit(**_OPTS)
@@ -20,13 +48,13 @@ def inv_sym(s):
     Used on the pivots of the chain's quasi-definite system, which are definite (never
     singular), so no pivoting is needed."""
     s00, s01, s02, s11, s12, s22 = s
-    c00 = s11 * s22 - s12 * s12
-    c01 = s02 * s12 - s01 * s22
-    c02 = s01 * s12 - s02 * s11
-    c11 = s00 * s22 - s02 * s02
-    c12 = s01 * s02 - s00 * s12
-    c22 = s00 * s11 - s01 * s01
-    r = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
+    c00 = fma(s11, s22, -(s12 * s12))
+    c01 = fma(s02, s12, -(s01 * s22))
+    c02 = fma(s01, s12, -(s02 * s11))
+    c11 = fma(s00, s22, -(s02 * s02))
+    c12 = fma(s01, s02, -(s00 * s12))
+    c22 = fma(s00, s11, -(s01 * s01))
+    r = 1.0 / fma(s02, c02, fma(s01, c01, s00 * c00))
     return (c00 * r, c01 * r, c02 * r, c11 * r, c12 * r, c22 * r)
 
 
@@ -35,9 +63,9 @@ def sym_vec(s, v):
     """``S v`` for a symmetric ``S`` (15 flops)."""
     s00, s01, s02, s11, s12, s22 = s
     return (
-        s00 * v[0] + s01 * v[1] + s02 * v[2],
-        s01 * v[0] + s11 * v[1] + s12 * v[2],
-        s02 * v[0] + s12 * v[1] + s22 * v[2],
+        fma(s02, v[2], fma(s01, v[1], s00 * v[0])),
+        fma(s12, v[2], fma(s11, v[1], s01 * v[0])),
+        fma(s22, v[2], fma(s12, v[1], s02 * v[0])),
     )
 
 
@@ -47,15 +75,15 @@ def sym_mat(s, m):
     s00, s01, s02, s11, s12, s22 = s
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
     return (
-        s00 * m00 + s01 * m10 + s02 * m20,
-        s00 * m01 + s01 * m11 + s02 * m21,
-        s00 * m02 + s01 * m12 + s02 * m22,
-        s01 * m00 + s11 * m10 + s12 * m20,
-        s01 * m01 + s11 * m11 + s12 * m21,
-        s01 * m02 + s11 * m12 + s12 * m22,
-        s02 * m00 + s12 * m10 + s22 * m20,
-        s02 * m01 + s12 * m11 + s22 * m21,
-        s02 * m02 + s12 * m12 + s22 * m22,
+        fma(s02, m20, fma(s01, m10, s00 * m00)),
+        fma(s02, m21, fma(s01, m11, s00 * m01)),
+        fma(s02, m22, fma(s01, m12, s00 * m02)),
+        fma(s12, m20, fma(s11, m10, s01 * m00)),
+        fma(s12, m21, fma(s11, m11, s01 * m01)),
+        fma(s12, m22, fma(s11, m12, s01 * m02)),
+        fma(s22, m20, fma(s12, m10, s02 * m00)),
+        fma(s22, m21, fma(s12, m11, s02 * m01)),
+        fma(s22, m22, fma(s12, m12, s02 * m02)),
     )
 
 
@@ -63,9 +91,9 @@ def sym_mat(s, m):
 def mat_vec(m, v):
     """``M v`` (15 flops)."""
     return (
-        m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
-        m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
-        m[6] * v[0] + m[7] * v[1] + m[8] * v[2],
+        fma(m[2], v[2], fma(m[1], v[1], m[0] * v[0])),
+        fma(m[5], v[2], fma(m[4], v[1], m[3] * v[0])),
+        fma(m[8], v[2], fma(m[7], v[1], m[6] * v[0])),
     )
 
 
@@ -73,9 +101,9 @@ def mat_vec(m, v):
 def matT_vec(m, v):
     """``M^T v`` (15 flops)."""
     return (
-        m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
-        m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
-        m[2] * v[0] + m[5] * v[1] + m[8] * v[2],
+        fma(m[6], v[2], fma(m[3], v[1], m[0] * v[0])),
+        fma(m[7], v[2], fma(m[4], v[1], m[1] * v[0])),
+        fma(m[8], v[2], fma(m[5], v[1], m[2] * v[0])),
     )
 
 
@@ -83,12 +111,12 @@ def matT_vec(m, v):
 def matT_mat_sym(a, b):
     """The upper triangle of ``A^T B`` where it is known to be symmetric (30 flops)."""
     return (
-        a[0] * b[0] + a[3] * b[3] + a[6] * b[6],
-        a[0] * b[1] + a[3] * b[4] + a[6] * b[7],
-        a[0] * b[2] + a[3] * b[5] + a[6] * b[8],
-        a[1] * b[1] + a[4] * b[4] + a[7] * b[7],
-        a[1] * b[2] + a[4] * b[5] + a[7] * b[8],
-        a[2] * b[2] + a[5] * b[5] + a[8] * b[8],
+        fma(a[6], b[6], fma(a[3], b[3], a[0] * b[0])),
+        fma(a[6], b[7], fma(a[3], b[4], a[0] * b[1])),
+        fma(a[6], b[8], fma(a[3], b[5], a[0] * b[2])),
+        fma(a[7], b[7], fma(a[4], b[4], a[1] * b[1])),
+        fma(a[7], b[8], fma(a[4], b[5], a[1] * b[2])),
+        fma(a[8], b[8], fma(a[5], b[5], a[2] * b[2])),
     )
 
 
@@ -96,15 +124,15 @@ def matT_mat_sym(a, b):
 def matT_mat(a, b):
     """``A^T B`` (45 flops)."""
     return (
-        a[0] * b[0] + a[3] * b[3] + a[6] * b[6],
-        a[0] * b[1] + a[3] * b[4] + a[6] * b[7],
-        a[0] * b[2] + a[3] * b[5] + a[6] * b[8],
-        a[1] * b[0] + a[4] * b[3] + a[7] * b[6],
-        a[1] * b[1] + a[4] * b[4] + a[7] * b[7],
-        a[1] * b[2] + a[4] * b[5] + a[7] * b[8],
-        a[2] * b[0] + a[5] * b[3] + a[8] * b[6],
-        a[2] * b[1] + a[5] * b[4] + a[8] * b[7],
-        a[2] * b[2] + a[5] * b[5] + a[8] * b[8],
+        fma(a[6], b[6], fma(a[3], b[3], a[0] * b[0])),
+        fma(a[6], b[7], fma(a[3], b[4], a[0] * b[1])),
+        fma(a[6], b[8], fma(a[3], b[5], a[0] * b[2])),
+        fma(a[7], b[6], fma(a[4], b[3], a[1] * b[0])),
+        fma(a[7], b[7], fma(a[4], b[4], a[1] * b[1])),
+        fma(a[7], b[8], fma(a[4], b[5], a[1] * b[2])),
+        fma(a[8], b[6], fma(a[5], b[3], a[2] * b[0])),
+        fma(a[8], b[7], fma(a[5], b[4], a[2] * b[1])),
+        fma(a[8], b[8], fma(a[5], b[5], a[2] * b[2])),
     )
 
 

@@ -20,7 +20,8 @@ k / a = 100, 2e-10 at 3000, O(1) at 1e8 (a stiff chain). :data:`LDL_MAX_STIFFNES
 bounds where :func:`fibre_core.flexible.flexible_step` takes these sweeps; stiffer
 chains keep the LU of :mod:`fibre_core.chain_sweeps`. The 3x3 pivots are inverted by
 cofactors; the algebra is in scalar tuples (:mod:`.block3`), inlined into the sweep,
-which fuses multiply-adds (``fastmath={"contract"}``, as :mod:`fibre_core.rigid_forces`).
+whose sums of products are explicit fused multiply-adds (:func:`.block3.fma`; no
+fast-math flags: see :mod:`.block3` for why).
 
 ``fac (n_max, 42)`` (:func:`ldl_workspace`) keeps per cell ``i``: ``G_i r`` (0:3, the
 omega forward solution), ``L_wx = G K`` (3:12), ``L_ww = -k G P`` (12:21), ``H r_x``
@@ -109,7 +110,7 @@ def _get9(fac, i, o):
             fac[i, o + 5], fac[i, o + 6], fac[i, o + 7], fac[i, o + 8])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy")
 def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, vfree, fac, y):
     """Block LDL^T of the 6x6-block chain system (see the module docstring) and the solve:
     ``y (n_max, 6)`` gets ``[omega_i, Xs_i]`` (``Xs_{n-1} = 0``: the last cell has no
@@ -120,8 +121,9 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
     forward; it was ~560 before the joint projections were carried from cell to cell and
     ``K^T L_ww``, ``P G P`` were formed from ``L_wx`` and ``G t``) + 72 (back), 3
     divisions (was 11: the free chain's ``1 / a_i`` and ``b_i / a_i`` are formed once per
-    sphere); tensor: ~635 + 72. Compiled with ``fastmath={"contract"}`` only (fused
-    multiply-adds, no reassociation: the results do not depend on memory alignment).
+    sphere); tensor: ~635 + 72. The products of :mod:`.block3` are explicit fused multiply-adds;
+    no fast-math flags (no reassociation, no compiler-chosen contraction: the results
+    depend neither on memory alignment nor on what was compiled before).
     """
     al = a_w / w_ref
     k = kdt / w_ref

@@ -134,7 +134,7 @@ def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, out_g, rec, 
             )
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy")
 def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec, tensor):
     """2D velocity ``u (n, 3)`` and its exact interpolant gradient ``grad (n, 3, 3)``.
 

@@ -3,13 +3,16 @@
 Split from :func:`fibre_core.kernels.rigid_step` so that the sphere loop, the hot loop of
 every rigid population, runs as straight-line code: the particle Reynolds numbers first,
 then the drag coefficients (the Stokes limit needs no table lookup), then the sums.
-Compiled with ``fastmath={"contract"}`` only (fused multiply-adds; the sums keep their
-left-to-right order). Reassociation (``"reassoc"``) would let the compiler vectorise the
-sums across spheres, but it peels the loop by the memory alignment of the flow arrays,
-so the rounding of a sum depended on where the buffers were allocated: the same case
-gave last-digit differences between two processes (``tests/test_sweep.py``, a sweep
-variant against the single run). The results differ from the former kernel by
-round-off (``tests/test_kernel_golden.py``).
+Compiled without fast-math flags (the sums keep their left-to-right order, IEEE
+rounding). Reassociation (``"reassoc"``) would let the compiler vectorise the sums
+across spheres, but it peels the loop by the memory alignment of the flow arrays, so the
+rounding of a sum depended on where the buffers were allocated: the same case gave
+last-digit differences between two processes (``tests/test_sweep.py``, a sweep variant
+against the single run). Contraction (``"contract"``, fused multiply-adds where LLVM
+chooses) had the same defect another way: LLVM fused differently in the copy of a kernel
+inlined into its caller in the compiling process and in the copy loaded from numba's
+cache (see :mod:`fibre_core.block3`); it gained nothing measurable here. The results
+differ from the former kernel by round-off (``tests/test_kernel_golden.py``).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from .drag import MORSI_ALEXANDER, drag_factor
 RE_STOKES = float(MORSI_ALEXANDER[0, 0])
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy")
 def _slip_reynolds(u, o, n, d, nu, v0x, v0y, v0z, wpx, wpy, wpz, re):
     """``re[i] = |u_i - v_i| d / nu`` of sphere ``i`` at ``s_i = (i - (n-1)/2) d`` moving
     with ``v_i = V + s_i (W x p)``."""
@@ -36,7 +39,7 @@ def _slip_reynolds(u, o, n, d, nu, v0x, v0y, v0z, wpx, wpy, wpz, re):
         re[i] = math.sqrt(ex * ex + ey * ey + ez * ez) * d / nu
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy")
 def _sums(u, grad, o, n, d, m_dt, v0x, v0y, v0z, px, py, pz, wpx, wpy, wpz, cd):
     """The sums of the rigid system over the spheres, drag coefficients ``cd (n,)``
     (kg/s): ``(A, S1, S2, F (3), G (3), 2 Omega-sum (3))`` with ``a_i = m/dt + cd_i``,
