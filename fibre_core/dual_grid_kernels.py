@@ -68,16 +68,24 @@ def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
     j = interval(ecol, e, gj)
     s = (x - xcol[i]) * rec[0, i]
     t = (e - ecol[j]) * rec[1, j]
-    x00, y00 = px[i, j], py[i, j]
-    x10, y10 = px[i + 1, j], py[i + 1, j]
-    x01, y01 = px[i, j + 1], py[i, j + 1]
-    x11, y11 = px[i + 1, j + 1], py[i + 1, j + 1]
-    if tensor[i, j]:
+    s, t, jxs, jxt, jys, jyt = _isoparametric(
+        x, y, s, t, tensor[i, j], px[i, j], py[i, j], px[i + 1, j], py[i + 1, j],
+        px[i, j + 1], py[i, j + 1], px[i + 1, j + 1], py[i + 1, j + 1],
+    )  # fmt: skip
+    return i, j, s, t, jxs, jxt, jys, jyt
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _isoparametric(x, y, s, t, tensor, x00, y00, x10, y10, x01, y01, x11, y11):
+    """``(s, t)`` of (x, y) in the cell of corners ``(x00, y00) .. (x11, y11)`` and the
+    Jacobian ``jxs, jxt, jys, jyt`` of its bilinear map there; ``(s, t)`` given are exact
+    in a ``tensor`` cell and the Newton iteration's start in the others."""
+    if tensor:
         jxs = (1 - t) * (x10 - x00) + t * (x11 - x01)
         jxt = (1 - s) * (x01 - x00) + s * (x11 - x10)
         jys = (1 - t) * (y10 - y00) + t * (y11 - y01)
         jyt = (1 - s) * (y01 - y00) + s * (y11 - y10)
-        return i, j, s, t, jxs, jxt, jys, jyt
+        return s, t, jxs, jxt, jys, jyt
     # Newton on the bilinear map (boundary rows, the column across the inlet kink). It
     # stops once a step is below NEWTON_STEP_TOL: the error left after that step is of
     # its square (quadratic convergence), far below round-off. A tolerance of 1e-12 sat
@@ -99,17 +107,22 @@ def _locate(xcol, ecol, px, py, xn, hn, x, y, gi, gj, rec, tensor):
         t += dt
         if abs(ds) + abs(dt) < NEWTON_STEP_TOL:
             break
-    return i, j, s, t, jxs, jxt, jys, jyt
+    return s, t, jxs, jxt, jys, jyt
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _bilinear(vals, i, j, c, s, t, jxs, jxt, jys, jyt, inv):
     """Component ``c`` of ``vals (nX, nE, ncomp)`` in dual cell (i, j) at (s, t): the
     bilinear value and its exact x and y derivatives (``inv`` = 1 / det J)."""
-    v00 = vals[i, j, c]
-    v10 = vals[i + 1, j, c]
-    v01 = vals[i, j + 1, c]
-    v11 = vals[i + 1, j + 1, c]
+    return _bilinear_corners(
+        vals[i, j, c], vals[i + 1, j, c], vals[i, j + 1, c], vals[i + 1, j + 1, c],
+        s, t, jxs, jxt, jys, jyt, inv,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _bilinear_corners(v00, v10, v01, v11, s, t, jxs, jxt, jys, jyt, inv):
+    """:func:`_bilinear` from the cell's corner values."""
     v = (1 - s) * (1 - t) * v00 + s * (1 - t) * v10 + (1 - s) * t * v01 + s * t * v11
     dvs = (1 - t) * (v10 - v00) + t * (v11 - v01)
     dvt = (1 - s) * (v01 - v00) + s * (v11 - v10)
@@ -138,33 +151,63 @@ def _interp_kernel(points, xcol, ecol, px, py, vals, xn, hn, out_v, out_g, rec, 
 def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec, tensor):
     """2D velocity ``u (n, 3)`` and its exact interpolant gradient ``grad (n, 3, 3)``.
 
-    ``hint (>= n, 2)``: the cells found for the same points last time (updated).
+    ``hint (>= n, 2)``: the cells found for the same points last time (updated). A point
+    in the cell of the point before it (the next sphere of a chain: a 2 mm fibre's 80
+    spheres lie in ~5 cells) reuses that cell's corners and coefficients, held in
+    registers, instead of locating it and loading them again (1.3-1.5x faster on a
+    population's spheres in the paper field). The operations of :func:`_locate` and
+    :func:`_bilinear` (to round-off: the compiler fuses multiply-adds per function), each
+    number computed by one expression whichever cell was reused, so the result does not
+    depend on the order of the points, to the bit: a population split in parts or
+    evaluated point by point gives the same numbers.
     """
+    x_first, x_last = xcol[0], xcol[-1]
+    i = j = m = -1
+    xlo = xhi = xnode = hm = xm = r2 = elo = ehi = r0 = r1 = 0.0
+    x00 = y00 = x10 = y10 = x01 = y01 = x11 = y11 = 0.0
+    a00 = a10 = a01 = a11 = b00 = b10 = b01 = b11 = 0.0
+    ten = True
     for k in range(points.shape[0]):
-        i, j, s, t, jxs, jxt, jys, jyt = _locate(
-            xcol,
-            ecol,
-            px,
-            py,
-            xn,
-            hn,
-            points[k, 0],
-            points[k, 1],
-            hint[k, 0],
-            hint[k, 1],
-            rec,
-            tensor,
-        )
+        x = min(max(points[k, 0], x_first), x_last)
+        y = points[k, 1]
+        # the column and node interval of the point before, else as in _locate from the
+        # point's own cell of the last call; then the row likewise. Each number is
+        # computed by one expression whichever cell was reused: the result does not
+        # depend on the order of the points (a population in parts gives the same bits)
+        if not (i >= 0 and xlo <= x < xhi and (i - 1 if (i >= 1 and x < xnode) else i) == m):
+            i = interval(xcol, x, hint[k, 0])
+            m = i - 1 if (i >= 1 and x < xn[i]) else i
+            m = min(max(m, 0), xn.shape[0] - 2)
+            hm, xm, r2, xnode = hn[m], xn[m], rec[2, m], xn[i]
+            xlo, xhi, r0 = xcol[i], xcol[i + 1], rec[0, i]
+            j = -1  # the corners are loaded again
+        e = y / (hm + (x - xm) * r2)
+        if not (j >= 0 and elo <= e < ehi):
+            j = interval(ecol, e, hint[k, 1])
+            elo, ehi, r1 = ecol[j], ecol[j + 1], rec[1, j]
+            j = -j - 1  # marks the corners as to be loaded
+        if j < 0:
+            j = -j - 1
+            x00, y00, x10, y10 = px[i, j], py[i, j], px[i + 1, j], py[i + 1, j]
+            x01, y01, x11, y11 = px[i, j + 1], py[i, j + 1], px[i + 1, j + 1], py[i + 1, j + 1]
+            a00, a10, a01, a11 = uv[i, j, 0], uv[i + 1, j, 0], uv[i, j + 1, 0], uv[i + 1, j + 1, 0]
+            b00, b10, b01, b11 = uv[i, j, 1], uv[i + 1, j, 1], uv[i, j + 1, 1], uv[i + 1, j + 1, 1]
+            ten = tensor[i, j]
         hint[k, 0] = i
         hint[k, 1] = j
+        s, t, jxs, jxt, jys, jyt = _isoparametric(
+            x, y, (x - xlo) * r0, (e - elo) * r1, ten, x00, y00, x10, y10, x01, y01, x11, y11
+        )
         inv = 1.0 / (jxs * jyt - jxt * jys)
-        for c in range(2):
-            u[k, c], grad[k, c, 0], grad[k, c, 1] = _bilinear(
-                uv, i, j, c, s, t, jxs, jxt, jys, jyt, inv
-            )
-            grad[k, c, 2] = 0.0
+        u[k, 0], grad[k, 0, 0], grad[k, 0, 1] = _bilinear_corners(
+            a00, a10, a01, a11, s, t, jxs, jxt, jys, jyt, inv
+        )
+        u[k, 1], grad[k, 1, 0], grad[k, 1, 1] = _bilinear_corners(
+            b00, b10, b01, b11, s, t, jxs, jxt, jys, jyt, inv
+        )
         u[k, 2] = 0.0
         for c in range(3):
+            grad[k, c, 2] = 0.0
             grad[k, 2, c] = 0.0
 
 

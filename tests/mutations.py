@@ -274,8 +274,9 @@ MUTATIONS: tuple[Mutation, ...] = (
         (
             Edit(
                 "fibre_core/dual_grid_kernels.py",
-                r"u\[k, c\], grad\[k, c, 0\], grad\[k, c, 1\] = _bilinear\(",
-                "u[k, c], grad[k, c, 1], grad[k, c, 0] = _bilinear(",
+                r"u\[k, (?P<c>[01])\], grad\[k, (?P=c), 0\], grad\[k, (?P=c), 1\] = "
+                r"_bilinear_corners\(",
+                r"u[k, \g<c>], grad[k, \g<c>, 1], grad[k, \g<c>, 0] = _bilinear_corners(",
             ),
         ),
     ),

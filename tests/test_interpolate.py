@@ -111,11 +111,11 @@ def test_exact_at_walls_axis_corners_and_the_kink(linear_flow):
     np.testing.assert_allclose(g, np.broadcast_to(B, g.shape), atol=1e-8)
 
 
-def test_chains_of_points_give_each_points_numbers_to_the_bit(linear_flow):
-    """A chain of spheres (which share cells) must give what each of its points gives
-    alone and in reverse order, to the bit (a population in parts must give the same
-    numbers), in tensor cells and in the Newton cells of the wall rows and the kink,
-    across cell edges and beyond the ends."""
+def test_chains_of_points_reuse_their_cells_to_round_off(linear_flow):
+    """Spheres of a chain share cells: the interpolator reuses the cell of the point
+    before. A chain must give what each of its points gives alone and in reverse order, to
+    the bit, in tensor cells and in the Newton cells of the wall rows and the kink, across
+    cell edges and beyond the ends."""
     geom, flow = linear_flow
     rng = np.random.default_rng(3)
     chains = []
