@@ -94,6 +94,7 @@ bench: setup openfoam
 	$(VPY) benchmarks/fibre_3d.py
 	$(VPY) benchmarks/interpolation.py --case-dir $(BENCH_FLOW)/case
 	$(VPY) benchmarks/headbox_fibres.py --runs $(RUNS) --case $(CASE)
+	$(VPY) benchmarks/time_step.py --runs $(RUNS) --case $(CASE)
 	$(VPY) benchmarks/flow_paper_case.py $(NPARG)
 	$(VPY) benchmarks/sweep_throughput.py
 
