@@ -156,7 +156,7 @@ def _velocity_kernel(points, xcol, ecol, px, py, uv, xn, hn, u, grad, hint, rec,
     spheres lie in ~5 cells) reuses that cell's corners and coefficients, held in
     registers, instead of locating it and loading them again (1.3-1.5x faster on a
     population's spheres in the paper field). The operations of :func:`_locate` and
-    :func:`_bilinear` (to round-off: the compiler fuses multiply-adds per function), each
+    :func:`_bilinear` on the same numbers (no fast-math flags: the same bits), each
     number computed by one expression whichever cell was reused, so the result does not
     depend on the order of the points, to the bit: a population split in parts or
     evaluated point by point gives the same numbers.
