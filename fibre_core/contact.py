@@ -19,22 +19,32 @@ Contact law (:class:`ContactModel`)
     the same linear system as drag, inertia, bending and the joint constraints
     (6x6 per rigid fibre, block-tridiagonal per flexible chain). The active set
     (spheres with a positive force at the end of the step) is found by an
-    active-set iteration on this piecewise-linear problem, which only adds spheres
-    within a step (so it ends, and never lets a sphere in; a sphere whose force
-    turns slightly adhesive is released at the next step); only fibres within
-    reach of a wall take it. Friction opposes the sphere's sliding velocity ``v_t``:
+    active-set iteration on this piecewise-linear problem: a sphere joins it when its
+    force would be positive, and leaves it again when the solve holding it came out
+    adhesive (it was pulled onto the wall), for the first ``RELEASE_ITERATIONS``
+    solves; after them the set only grows, so the iteration ends (a sphere left
+    slightly adhesive then is free at the next step). Only fibres within reach of a
+    wall take it. Letting adhesive spheres go matters: a chain landing tilted, or
+    bent, can be pushed at some spheres and pulled at their neighbours, and the
+    friction of the pushed ones, far above mu times the chain's real load, held it
+    (a landed chain slid at 0.97 of the Coulomb bound u_t - mu u_n, and in the paper
+    field a 1 mm flexible fibre released at the wall was held at its downstream end
+    until it folded double and stalled: ``tests/test_wall_contact.py``).
+
+    Friction opposes the sphere's sliding velocity ``v_t``:
     ``F_t = -mu |F_n| min(1, |v_t|/v_reg) v_t/|v_t|``, linearised as a tangential
     drag ``c_t = mu |F_n| / max(|v_t|, v_reg)`` updated in the same iteration
     (under-relaxed by 1/2, at most ``MAX_CONTACT_ITERATIONS`` solves). A sphere
     that becomes active starts from its ``c_t`` at the end of the previous step (a
     warm start, 0 if it was not pressed): a sliding fibre's friction changes little
     from step to step, so the iteration ends after one or two solves. Measured on
-    the four wall reference runs (``tests/golden_kernels.py``): with the warm start
-    the velocities after at most 12 solves agree with those after at most 400 to
-    1.2e-4; the former cold start (``c_t = 0`` at every step) stopped at 12 solves
-    6 % away from its own 400-solve answer. The two converged answers differ by 2 %
-    (the active set grows along a different path), which is the resolution of this
-    active-set solution, not round-off.
+    the four wall reference runs (``tests/golden_kernels.py``): the velocities after
+    at most 12 solves agree with those after at most 400 (releases allowed in all
+    but the last 8) to 3e-5 of the largest velocity; allowing releases in only the
+    first 8 of 400 solves gives the same answer (to 3e-10): the active set settles
+    within them. Before adhesive spheres were let go, the 12- and 400-solve answers
+    agreed to 1.2e-4 but differed from today's by 0.2-2 %: the set grew along a path
+    that kept pulled spheres in it.
 
     Why this formulation: a hard complementarity (LCP) constraint is the
     ``k -> inf`` limit of the same step; with ``k`` finite but implicit the step is
@@ -81,6 +91,9 @@ DAMPING_RATIO = 1.0
 SLIP_REGULARISATION = 1e-4
 #: Largest number of semi-smooth Newton (active set + friction) solves per fibre-step.
 MAX_CONTACT_ITERATIONS = 12
+#: Solves within which a sphere whose contact force came out adhesive leaves the active set
+#: again; after them the set only grows (so the iteration ends).
+RELEASE_ITERATIONS = 8
 
 
 @dataclass(frozen=True)

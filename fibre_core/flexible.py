@@ -33,7 +33,7 @@ from .chain_sweeps import (
     _sweep_tensor,
     sweep_workspace,
 )
-from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction
+from .contact import MAX_CONTACT_ITERATIONS, RELEASE_ITERATIONS, relaxed_friction
 from .walls import surely_clear, wall_distance
 
 
@@ -105,17 +105,21 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                 near = True
     if near:
         cn = k_c * dt + cp[4] * math.sqrt(n)  # implicit spring + dashpot (kg/s)
-        for _ in range(MAX_CONTACT_ITERATIONS):
+        for it in range(MAX_CONTACT_ITERATIONS):
             changed = False
             for i in range(n):
                 # normal force at the end of the step: spring + dashpot, unilateral
                 vn = nrm[i, 0] * vnew[i, 0] + nrm[i, 1] * vnew[i, 1]
                 fnew = k_c * (reach - dist[i]) - cn * vn
-                # the active set only grows within a step (no cycling with friction)
                 if fnew > 0.0 and not act[i]:
                     changed = True
                     act[i] = True  # held by the next solve, with the friction
                     ctan[i] = fric[f, i]  # of its last step (warm start)
+                elif act[i] and fnew < 0.0 and it < RELEASE_ITERATIONS:
+                    # the solve pulled it onto the wall (adhesion): let it go
+                    changed = True
+                    act[i] = False
+                    ctan[i] = 0.0
                 elif act[i]:
                     ctan[i], moved = relaxed_friction(
                         ctan[i], fnew, vnew[i, 0], vnew[i, 1], vnew[i, 2], nrm[i, 0],

@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .contact import MAX_CONTACT_ITERATIONS, relaxed_friction
+from .contact import MAX_CONTACT_ITERATIONS, RELEASE_ITERATIONS, relaxed_friction
 from .rigid_forces import add_contact_rows, sphere_sums
 from .walls import line_wall_distances, wall_distance
 
@@ -328,7 +328,7 @@ def rigid_step(
                     ctan[i] = 0.0
                 _solve_inplace(mat, rhs, 6, 1)
                 # semi-smooth Newton on the active set, friction updated with it
-                for _ in range(MAX_CONTACT_ITERATIONS):
+                for it in range(MAX_CONTACT_ITERATIONS):
                     changed = False
                     for i in range(n):
                         s = (i - 0.5 * (n - 1)) * d
@@ -337,11 +337,15 @@ def rigid_step(
                         vz = rhs[2, 0] + s * (rhs[3, 0] * py - rhs[4, 0] * px)
                         # normal force at the end of the step: spring + dashpot, unilateral
                         fnew = k_c * (reach - dist[i]) - cn * (nrm[i, 0] * vx + nrm[i, 1] * vy)
-                        # the active set only grows within a step (no cycling with friction)
                         if fnew > 0.0 and not act[i]:
                             changed = True
                             act[i] = True  # held by the next solve, with the friction
                             ctan[i] = mem[f, i, 0]  # of its last step (warm start)
+                        elif act[i] and fnew < 0.0 and it < RELEASE_ITERATIONS:
+                            # the solve pulled it onto the wall (adhesion): let it go
+                            changed = True
+                            act[i] = False
+                            ctan[i] = 0.0
                         elif act[i]:
                             ctan[i], moved = relaxed_friction(
                                 ctan[i], fnew, vx, vy, vz, nrm[i, 0], nrm[i, 1], mu_f, v_reg

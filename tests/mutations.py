@@ -177,6 +177,17 @@ MUTATIONS: tuple[Mutation, ...] = (
         ),
     ),
     Mutation(
+        "adhesive-contact-kept",
+        "sphere-wall contact: a sphere pulled onto the wall stays in the active set (both kernels)",
+        (
+            Edit(
+                "fibre_core/contact.py",
+                r"(?m)^RELEASE_ITERATIONS = \d+$",
+                "RELEASE_ITERATIONS = 0",
+            ),
+        ),
+    ),
+    Mutation(
         "wall-friction-z-rigid-off",
         "rigid kernel: no wall friction against sliding out of the plane (z)",
         (Edit("fibre_core/rigid_forces.py", r"tmp\[k, 2, 2\] \+= w \* ct", "tmp[k, 2, 2] += 0.0"),),

@@ -306,6 +306,32 @@ def test_coulomb_friction_slides_and_sticks(stiffness, along):
 
 
 @pytest.mark.parametrize("stiffness", ["rigid", 2.6e-14])
+@pytest.mark.parametrize("angle", [0.05, -0.05])
+def test_a_landed_chain_never_slides_slower_than_coulomb_allows(stiffness, angle):
+    """Force balance of a chain resting on a wall in a uniform flow (u_t, -u_n): the wall
+    pushes with the total normal drag and friction resists with at most mu times that, so
+    it slides at no less than u_t - mu u_n (the drag's Re-dependent factor multiplies both
+    components alike). Landing tilted, a chain's contact solve can push some spheres
+    and pull others onto the wall; adhesive forces are not contact, and the friction of
+    the spheres pushed by them held the chain back: 0.971-0.980 (flexible) and
+    0.997-0.998 (rigid) of this bound before adhesive spheres left the active set
+    (``contact.RELEASE_ITERATIONS``); now >= 0.9999. In the paper field the same held
+    a 1 mm flexible fibre at the wall until it folded double and stalled."""
+    u_t, u_n, n = 0.05, 0.01, 40
+    flow = _uniform((u_t, -u_n, 0.0))
+    lift = 0.55 * D + 0.5 * (n - 1) * D * abs(np.sin(angle)) + 2e-6
+    st = release(PROPS, [[0, Y_WALL + lift, 0]], [angle], n * D, stiffness)
+    res = simulate(st, flow, dt=2e-6, t_end=5e-3, record_interval=1e-4, contact=ContactModel())
+    h = res.history.arrays()
+    v = np.diff(h["centres"][:, 0, 0]) / np.diff(h["times"])
+    late = v[v.size // 2 :]  # landed and lying on the wall (measured: after ~1.5 ms)
+    bound = u_t - ContactModel().friction * u_n
+    assert late.min() >= (1 - 2e-4) * bound
+    assert late.max() <= u_t
+    assert _gaps(res)[-1].max() < 0.03  # it lies on the wall
+
+
+@pytest.mark.parametrize("stiffness", ["rigid", 2.6e-14])
 def test_no_tunnelling_at_the_production_dt(stiffness):
     """2 m/s into a converging wall (several times the normal velocities of the headbox):
     4 um (8 contact distances) per step of 2e-6 s, yet it stops outside the tolerance."""
