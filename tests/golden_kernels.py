@@ -22,6 +22,10 @@ distances were interpolated along a straight wall (``walls.line_wall_distances``
 spheres now take the segment's exact normal instead of the offset to the wall over the
 distance, whose rounding at d/2 from the wall is ~1e-12 of the normal (measured); the
 direction moved by 1.1e-12 (``rigid_wall_planar`` by 3e-15, the rest not at all).
+Then the four ``*_wall_*`` contact scenarios once more, when a sphere whose contact force
+came out adhesive left the active set again (``contact.RELEASE_ITERATIONS``): a change of
+the model's answer, not round-off (positions by 0.6-1.2e-3 relative; the adhesive forces
+had held chains back against the Coulomb bound, ``tests/test_wall_contact.py``).
 """
 
 from __future__ import annotations
