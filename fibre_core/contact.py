@@ -94,6 +94,10 @@ MAX_CONTACT_ITERATIONS = 12
 #: Solves within which a sphere whose contact force came out adhesive leaves the active set
 #: again; after them the set only grows (so the iteration ends).
 RELEASE_ITERATIONS = 8
+#: Bits of the kernels' per-fibre contact flag of a step: pressed on a wall; the active set
+#: still changing after ``MAX_CONTACT_ITERATIONS`` solves; the set settled but a sphere's
+#: friction coefficient still moving by more than 1e-3 of itself.
+PRESSED, SET_UNSETTLED, FRICTION_UNSETTLED = 1, 2, 4
 
 
 @dataclass(frozen=True)

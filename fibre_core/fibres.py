@@ -103,10 +103,14 @@ class FibreState:
     f_vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 1, 3)))
     f_omega: np.ndarray = field(default_factory=lambda: np.zeros((0, 1, 3)))
     # wall contact, per fibre: contact episodes, time in contact (s), smallest
-    # sphere-centre distance to a wall minus d/2 (m, inf: never near a wall)
+    # sphere-centre distance to a wall minus d/2 (m, inf: never near a wall), steps whose
+    # contact solve was still changing after MAX_CONTACT_ITERATIONS solves: in the active
+    # set, or (the set settled) in a sphere's friction coefficient
     wall_touches: np.ndarray | None = None
     wall_time: np.ndarray | None = None
     wall_gap_min: np.ndarray | None = None
+    contact_unsettled: np.ndarray | None = None
+    friction_unsettled: np.ndarray | None = None
 
     def __post_init__(self):
         nf = self.nseg.shape[0]
@@ -116,6 +120,10 @@ class FibreState:
             self.wall_time = np.zeros(nf)
         if self.wall_gap_min is None:
             self.wall_gap_min = np.full(nf, np.inf)
+        if self.contact_unsettled is None:
+            self.contact_unsettled = np.zeros(nf, dtype=np.int64)
+        if self.friction_unsettled is None:
+            self.friction_unsettled = np.zeros(nf, dtype=np.int64)
 
     @property
     def n_fibres(self) -> int:

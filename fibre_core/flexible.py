@@ -33,7 +33,14 @@ from .chain_sweeps import (
     _sweep_tensor,
     sweep_workspace,
 )
-from .contact import MAX_CONTACT_ITERATIONS, RELEASE_ITERATIONS, relaxed_friction
+from .contact import (
+    FRICTION_UNSETTLED,
+    MAX_CONTACT_ITERATIONS,
+    PRESSED,
+    RELEASE_ITERATIONS,
+    SET_UNSETTLED,
+    relaxed_friction,
+)
 from .walls import surely_clear, wall_distance
 
 
@@ -43,9 +50,10 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     """One step ``dt`` of chain ``f`` (flow rows from ``o``) in place: flow -> forces ->
     constraints and wall contact -> update -> joint closure. ``ws``: scratch arrays.
 
-    Returns ``(near, touched, defect, gap)``: within reach of a wall, pressed on it,
-    largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if not
-    near).
+    Returns ``(near, touched, defect, gap, unsettled)``: within reach of a wall, pressed
+    on it, largest joint gap before the closure (m), smallest sphere-wall gap (m, 1e300 if
+    not near), and ``contact.SET_UNSETTLED`` or ``FRICTION_UNSETTLED`` if the contact
+    solve was still changing after ``MAX_CONTACT_ITERATIONS`` solves (else 0).
     """
     av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, ctan, ainv, vfree, fac = ws
     h = 0.5 * d
@@ -90,6 +98,8 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
             vnew[i, 2] = 0.0
     # ---- contact: chains within reach of a wall (semi-smooth Newton, friction)
     near = False
+    settled = True
+    grew = False  # the active set changed in the last iteration (else only the friction)
     # the per-sphere distances only serve a chain within reach: skipped when the exact
     # conservative bound of walls.surely_clear says none can be (the same decision)
     if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
@@ -105,19 +115,21 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                 near = True
     if near:
         cn = k_c * dt + cp[4] * math.sqrt(n)  # implicit spring + dashpot (kg/s)
+        settled = False
         for it in range(MAX_CONTACT_ITERATIONS):
             changed = False
+            grew = False
             for i in range(n):
                 # normal force at the end of the step: spring + dashpot, unilateral
                 vn = nrm[i, 0] * vnew[i, 0] + nrm[i, 1] * vnew[i, 1]
                 fnew = k_c * (reach - dist[i]) - cn * vn
                 if fnew > 0.0 and not act[i]:
-                    changed = True
+                    changed = grew = True
                     act[i] = True  # held by the next solve, with the friction
                     ctan[i] = fric[f, i]  # of its last step (warm start)
                 elif act[i] and fnew < 0.0 and it < RELEASE_ITERATIONS:
                     # the solve pulled it onto the wall (adhesion): let it go
-                    changed = True
+                    changed = grew = True
                     act[i] = False
                     ctan[i] = 0.0
                 elif act[i]:
@@ -127,6 +139,7 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                     )  # fmt: skip
                     changed = changed or moved
             if not changed:
+                settled = True
                 break
             _contact_tensors(n, av, bv, act, dist, nrm, ctan, cn, k_c, reach, ainv, vfree)
             if ldl:
@@ -162,7 +175,8 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
         for i in range(n):
             di, _, _, seg = wall_distance(walls, pos[f, i, 0], pos[f, i, 1], seg)
             low = min(low, di - h)
-    return near, touched, worst, low
+    unsettled = 0 if settled else (SET_UNSETTLED if grew else FRICTION_UNSETTLED)
+    return near, touched, worst, low, unsettled
 
 
 #: Largest rotation of a segment (rad) in one (sub-)step of a chain within reach of a wall.
@@ -233,7 +247,7 @@ def flexible_step(
                 keep[1, i, c] = z[f, i, c]
                 keep[2, i, c] = vel[f, i, c]
                 keep[3, i, c] = omega[f, i, c]
-        near, touched, worst, low = _chain_step(
+        near, touched, worst, low, unsettled = _chain_step(
             f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
             walls, cp, planar_ok, fric, ws,
         )  # fmt: skip
@@ -251,17 +265,18 @@ def flexible_step(
                         z[f, i, c] = keep[1, i, c]
                         vel[f, i, c] = keep[2, i, c]
                         omega[f, i, c] = keep[3, i, c]
-                touched, worst, low = False, 0.0, 1e300
+                touched, worst, low, unsettled = False, 0.0, 1e300, 0
                 for _ in range(m):
-                    nr, tc, wk, lw = _chain_step(
+                    nr, tc, wk, lw, us = _chain_step(
                         f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass,
                         inertia, dt / m, walls, cp, planar_ok, fric, ws,
                     )  # fmt: skip
                     touched = touched or tc
+                    unsettled |= us
                     worst = max(worst, wk)
                     low = min(low, lw)
         nsub[f] = max(m, 1)
-        touch[f] = 1 if touched else 0
+        touch[f] = (PRESSED if touched else 0) | unsettled
         defect[f] = worst
         if low < 1e300:
             gap[f] = low

@@ -33,6 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .contact import FRICTION_UNSETTLED, PRESSED, SET_UNSETTLED
 from .dual_grid_kernels import _velocity_kernel, inside_channel
 from .fibres import ACTIVE, REACHED, WALL_CONTACT
 from .flexible import flexible_step
@@ -192,7 +193,8 @@ def _directions(status, rid, fid, r_dir, nseg_r, f_pos, f_dir, nseg_f, d, dirs):
 @njit(cache=True, error_model="numpy")
 def advance_block(
     stage, k_steps, t, dt, x_end, precomputed, contact_on, rigid_on, flexible_on, reject,
-    rej_walls, status, t_stop, touches, wall_time, gap_min, in_contact, rid, fid,
+    rej_walls, status, t_stop, touches, wall_time, gap_min, in_contact, unsettled,
+    friction_unsettled, rid, fid,
     r_centre, r_dir, r_vel, r_omega, nseg_r, off_r,
     f_pos, f_dir, f_vel, f_omega, nseg_f, kb_f, off_f, props,
     kind, fp, xcol, ecol, px, py, uv, xn, hn, rec, tensor, hint,
@@ -223,6 +225,8 @@ def advance_block(
         the ~1 min cold compile).
     status, t_stop, touches, wall_time, gap_min, in_contact : (nf,) arrays
         Per fibre of the population (``FibreState``), updated in place.
+    unsettled, friction_unsettled : (nf,) int arrays
+        ``FibreState.contact_unsettled`` and ``friction_unsettled``, counted in place.
     rid, fid : (n_rigid,), (n_flexible,) int arrays
         Population index of each fibre of the rigid and flexible blocks.
     props : (5,) array
@@ -334,13 +338,15 @@ def advance_block(
         if contact_on:
             for b in range(rid.shape[0]):
                 if off_r[b] >= 0:
-                    _contact_books(rid[b], touch_r[b] > 0, gap_r[b], dt, touches, wall_time,
-                                   gap_min, in_contact)  # fmt: skip
+                    _contact_books(rid[b], touch_r[b], gap_r[b], dt, touches, wall_time,
+                                   gap_min, in_contact, unsettled,
+                                   friction_unsettled)  # fmt: skip
                     gap_r[b] = gap_min[rid[b]]
             for b in range(fid.shape[0]):
                 if off_f[b] >= 0:
-                    _contact_books(fid[b], touch_f[b] > 0, gap_f[b], dt, touches, wall_time,
-                                   gap_min, in_contact)  # fmt: skip
+                    _contact_books(fid[b], touch_f[b], gap_f[b], dt, touches, wall_time,
+                                   gap_min, in_contact, unsettled,
+                                   friction_unsettled)  # fmt: skip
                     gap_f[b] = gap_min[fid[b]]
         # stability: detect blow-up before anything is passed on (the fibres stepped: a
         # stopped fibre keeps the state its last step was checked with)
@@ -390,8 +396,16 @@ def advance_block(
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _contact_books(f, now, gap, dt, touches, wall_time, gap_min, in_contact):
-    """Contact episode (a new touch), time in contact and smallest gap of fibre ``f``."""
+def _contact_books(f, flag, gap, dt, touches, wall_time, gap_min, in_contact, unsettled,
+                   friction_unsettled):  # fmt: skip
+    """Contact episode (a new touch), time in contact, smallest gap and unsettled contact
+    solves of fibre ``f``; ``flag``: the bits ``contact.PRESSED``, ``SET_UNSETTLED``,
+    ``FRICTION_UNSETTLED`` of its step."""
+    now = (flag & PRESSED) != 0
+    if flag & SET_UNSETTLED:
+        unsettled[f] += 1
+    if flag & FRICTION_UNSETTLED:
+        friction_unsettled[f] += 1
     if now and not in_contact[f]:
         touches[f] += 1
     if now:

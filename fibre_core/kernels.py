@@ -37,7 +37,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .contact import MAX_CONTACT_ITERATIONS, RELEASE_ITERATIONS, relaxed_friction
+from .contact import (
+    FRICTION_UNSETTLED,
+    MAX_CONTACT_ITERATIONS,
+    PRESSED,
+    RELEASE_ITERATIONS,
+    SET_UNSETTLED,
+    relaxed_friction,
+)
 from .rigid_forces import add_contact_rows, sphere_sums
 from .walls import line_wall_distances, wall_distance
 
@@ -262,6 +269,7 @@ def rigid_step(
         m = 1
         k = 0
         touched = False
+        unsettled = 0  # contact.SET_UNSETTLED | FRICTION_UNSETTLED of the step's solves
         low = 1e300
         while k < m:
             hdt = dt / m
@@ -328,8 +336,10 @@ def rigid_step(
                     ctan[i] = 0.0
                 _solve_inplace(mat, rhs, 6, 1)
                 # semi-smooth Newton on the active set, friction updated with it
+                settled = False
                 for it in range(MAX_CONTACT_ITERATIONS):
                     changed = False
+                    grew = False  # the active set changed (else only the friction moved)
                     for i in range(n):
                         s = (i - 0.5 * (n - 1)) * d
                         vx = rhs[0, 0] + s * (rhs[4, 0] * pz - rhs[5, 0] * py)
@@ -338,12 +348,12 @@ def rigid_step(
                         # normal force at the end of the step: spring + dashpot, unilateral
                         fnew = k_c * (reach - dist[i]) - cn * (nrm[i, 0] * vx + nrm[i, 1] * vy)
                         if fnew > 0.0 and not act[i]:
-                            changed = True
+                            changed = grew = True
                             act[i] = True  # held by the next solve, with the friction
                             ctan[i] = mem[f, i, 0]  # of its last step (warm start)
                         elif act[i] and fnew < 0.0 and it < RELEASE_ITERATIONS:
                             # the solve pulled it onto the wall (adhesion): let it go
-                            changed = True
+                            changed = grew = True
                             act[i] = False
                             ctan[i] = 0.0
                         elif act[i]:
@@ -352,6 +362,7 @@ def rigid_step(
                             )
                             changed = changed or moved
                     if not changed:
+                        settled = True
                         break
                     for r in range(6):
                         rhs[r, 0] = rhs0[r, 0]
@@ -360,6 +371,8 @@ def rigid_step(
                     add_contact_rows(mat, rhs, n, d, px, py, pz, act, nrm, dist, ctan, cn, k_c,
                                      reach, tmp)  # fmt: skip
                     _solve_inplace(mat, rhs, 6, 1)
+                if not settled:
+                    unsettled |= SET_UNSETTLED if grew else FRICTION_UNSETTLED
                 for i in range(n):
                     mem[f, i, 0] = ctan[i] if act[i] else 0.0
                     if act[i]:
@@ -392,6 +405,7 @@ def rigid_step(
                 m = RIGID_SUBSTEPS
                 k = 0
                 touched = False
+                unsettled = 0
                 for c in range(3):
                     centre[f, c] = keep[0, c]
                     p[f, c] = keep[1, c]
@@ -401,6 +415,6 @@ def rigid_step(
                 continue
             k += 1
             low = min(low, worst)
-        touch[f] = 1 if touched else 0
+        touch[f] = (PRESSED if touched else 0) | unsettled
         if low < 1e300:
             gap[f] = low

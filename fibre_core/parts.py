@@ -19,7 +19,7 @@ from .results import History, Result
 
 #: Per-fibre arrays of :class:`FibreState` (``(nf,)``), copied by fibre.
 _PER_FIBRE = ("nseg", "ei", "status", "t_stop", "rigid", "wall_touches", "wall_time",
-              "wall_gap_min")  # fmt: skip
+              "wall_gap_min", "contact_unsettled", "friction_unsettled")  # fmt: skip
 _RIGID_ROWS = ("r_centre", "r_dir", "r_vel", "r_omega")
 _FLEXIBLE_ROWS = ("f_pos", "f_dir", "f_vel", "f_omega")
 

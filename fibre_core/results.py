@@ -144,6 +144,12 @@ class Result:
             "n_stalled_at_time_limit": self.stalled_at_time_limit,
             "fibres_touching_wall": int((st.wall_touches > 0).sum()),
             "wall_touches": int(st.wall_touches.sum()),
+            # fibre-steps whose contact solve was still changing after its last allowed
+            # solve (contact.MAX_CONTACT_ITERATIONS): in the active set, and (the set
+            # settled) only in a sphere's friction coefficient; the fibres they were in
+            "contact_unsettled_steps": int(st.contact_unsettled.sum()),
+            "fibres_contact_unsettled": int((st.contact_unsettled > 0).sum()),
+            "friction_unsettled_steps": int(st.friction_unsettled.sum()),
             "min_wall_gap_m": gap if math.isfinite(gap) else None,
             "min_wall_gap_over_d": gap / d if math.isfinite(gap) else None,
         }

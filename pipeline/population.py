@@ -237,6 +237,8 @@ def summarise(case: Case, rel: Release, res):
                 "wall_touches": int(st.wall_touches[k]),
                 "wall_time_s": float(st.wall_time[k]),
                 "min_wall_gap_over_d": float(min(st.wall_gap_min[k], 1e9) / f.diameter),
+                "contact_unsettled_steps": int(st.contact_unsettled[k]),
+                "friction_unsettled_steps": int(st.friction_unsettled[k]),
             }
         )
     dirs = rel.dirs[rel.d] if rel.three_d else None

@@ -234,8 +234,21 @@ def _fig14_trend(pops: dict) -> list[str]:
     ]
 
 
+def _unsettled(s: dict) -> str:
+    """Unsettled contact solves of a population summary: active set (fibres) | friction
+    only (``-``: not recorded)."""
+    if "contact_unsettled_steps" not in s:
+        return "- | -"
+    return (
+        f"{s['contact_unsettled_steps']} ({s.get('fibres_contact_unsettled', 0)}) | "
+        f"{s.get('friction_unsettled_steps', 0)}"
+    )
+
+
 def section_wall_contact(case: Case, ctx: Context) -> list[str]:
     """Wall contact: <cos 2 alpha> with contact, of the former rejection, near-wall releases."""
+    from fibre_core.contact import MAX_CONTACT_ITERATIONS
+
     pops = ctx.load("fibres/populations.json") or {}
     rows = [(n, s) for n, s in pops.items() if s.get("wall_effect")]
     if not rows:
@@ -245,11 +258,17 @@ def section_wall_contact(case: Case, ctx: Context) -> list[str]:
         "",
         "<cos 2 alpha> at the outlet of all tracked fibres (sphere-wall contact), of those that "
         "never touched a wall (what the former rejection kept) and of the near-wall releases "
-        "(y0* >= 0.8); smallest sphere-surface gap to a wall.",
+        "(y0* >= 0.8); smallest sphere-surface gap to a wall. Unsettled contact solves: "
+        "fibre-steps whose contact solve was still changing after its last allowed iteration "
+        f"({MAX_CONTACT_ITERATIONS} solves): *active set* (in how many fibres), the spheres "
+        "pressed on the wall not yet decided; *friction*, the set decided but a sphere's "
+        "friction coefficient still moving by more than 1e-3 of itself (on the reference "
+        "runs of tests/golden_kernels.py such answers lie within 3e-5 of the velocity after "
+        "400 solves).",
         "",
         "| population | all | former rejection | near-wall | touched a wall | stalled | "
-        "smallest gap / d |",
-        "|---|---|---|---|---|---|---|",
+        "smallest gap / d | unsettled: active set | unsettled: friction |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in rows:
         we = s["wall_effect"]
@@ -262,6 +281,7 @@ def section_wall_contact(case: Case, ctx: Context) -> list[str]:
         out.append(
             f"| {name} | {cell['all']} | {cell['former_rejection']} | "
             f"{cell['near_wall_release']} | {s.get('fibres_touching_wall', 0)} | "
-            f"{s.get('n_stalled', 0)} | {'-' if gap is None else f'{gap:.4f}'} |"
+            f"{s.get('n_stalled', 0)} | {'-' if gap is None else f'{gap:.4f}'} | "
+            f"{_unsettled(s)} |"
         )
     return out + [""]

@@ -188,6 +188,18 @@ MUTATIONS: tuple[Mutation, ...] = (
         ),
     ),
     Mutation(
+        "contact-one-solve",
+        "sphere-wall contact: one solve per step (the active set and friction never settle;"
+        " the unsettled-solve count must say so)",
+        (
+            Edit(
+                "fibre_core/contact.py",
+                r"(?m)^MAX_CONTACT_ITERATIONS = \d+$",
+                "MAX_CONTACT_ITERATIONS = 1",
+            ),
+        ),
+    ),
+    Mutation(
         "wall-friction-z-rigid-off",
         "rigid kernel: no wall friction against sliding out of the plane (z)",
         (Edit("fibre_core/rigid_forces.py", r"tmp\[k, 2, 2\] \+= w \* ct", "tmp[k, 2, 2] += 0.0"),),

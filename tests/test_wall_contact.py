@@ -329,6 +329,8 @@ def test_a_landed_chain_never_slides_slower_than_coulomb_allows(stiffness, angle
     assert late.min() >= (1 - 2e-4) * bound
     assert late.max() <= u_t
     assert _gaps(res)[-1].max() < 0.03  # it lies on the wall
+    assert st.contact_unsettled[0] == 0  # every active set decided within its solves
+    assert res.summary()["contact_unsettled_steps"] == 0
 
 
 @pytest.mark.parametrize("stiffness", ["rigid", 2.6e-14])
