@@ -150,6 +150,10 @@ class Result:
             "contact_unsettled_steps": int(st.contact_unsettled.sum()),
             "fibres_contact_unsettled": int((st.contact_unsettled > 0).sum()),
             "friction_unsettled_steps": int(st.friction_unsettled.sum()),
+            # fibre-steps pressed on a wall (each adds dt to the fibre's wall_time)
+            "contact_steps": int(round(float(st.wall_time.sum()) * self.steps / self.time))
+            if self.time > 0
+            else 0,
             "min_wall_gap_m": gap if math.isfinite(gap) else None,
             "min_wall_gap_over_d": gap / d if math.isfinite(gap) else None,
         }

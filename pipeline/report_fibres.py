@@ -239,10 +239,10 @@ def _unsettled(s: dict) -> str:
     only (``-``: not recorded)."""
     if "contact_unsettled_steps" not in s:
         return "- | -"
-    return (
-        f"{s['contact_unsettled_steps']} ({s.get('fibres_contact_unsettled', 0)}) | "
-        f"{s.get('friction_unsettled_steps', 0)}"
-    )
+    fric, steps = s.get("friction_unsettled_steps", 0), s.get("contact_steps")
+    share = f" of {steps} ({100.0 * fric / steps:.1f} %)" if steps else ""
+    active = f"{s['contact_unsettled_steps']} ({s.get('fibres_contact_unsettled', 0)})"
+    return f"{active} | {fric}{share}"
 
 
 def section_wall_contact(case: Case, ctx: Context) -> list[str]:
@@ -262,9 +262,9 @@ def section_wall_contact(case: Case, ctx: Context) -> list[str]:
         "fibre-steps whose contact solve was still changing after its last allowed iteration "
         f"({MAX_CONTACT_ITERATIONS} solves): *active set* (in how many fibres), the spheres "
         "pressed on the wall not yet decided; *friction*, the set decided but a sphere's "
-        "friction coefficient still moving by more than 1e-3 of itself (on the reference "
-        "runs of tests/golden_kernels.py such answers lie within 3e-5 of the velocity after "
-        "400 solves).",
+        "friction coefficient still moving by more than 1e-3 of itself, of all fibre-steps "
+        "pressed on a wall (on the reference runs of tests/golden_kernels.py such answers "
+        "lie within 3e-5 of the velocity after 400 solves).",
         "",
         "| population | all | former rejection | near-wall | touched a wall | stalled | "
         "smallest gap / d | unsettled: active set | unsettled: friction |",

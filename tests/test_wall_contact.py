@@ -330,7 +330,11 @@ def test_a_landed_chain_never_slides_slower_than_coulomb_allows(stiffness, angle
     assert late.max() <= u_t
     assert _gaps(res)[-1].max() < 0.03  # it lies on the wall
     assert st.contact_unsettled[0] == 0  # every active set decided within its solves
-    assert res.summary()["contact_unsettled_steps"] == 0
+    summary = res.summary()
+    assert summary["contact_unsettled_steps"] == 0
+    # the fibre-steps pressed on the wall: one dt of wall_time each
+    assert summary["contact_steps"] == round(st.wall_time[0] / 2e-6) > 1000
+    assert 0 <= summary["friction_unsettled_steps"] <= summary["contact_steps"]
 
 
 @pytest.mark.parametrize("stiffness", ["rigid", 2.6e-14])
@@ -400,6 +404,16 @@ def test_contact_in_the_contraction_keeps_every_fibre():
 
 
 # ---------------------------------------------------------------- inputs and outputs
+def test_report_gives_unsettled_contact_solves_and_their_share():
+    from pipeline.report_fibres import _unsettled
+
+    s = {"contact_unsettled_steps": 3, "fibres_contact_unsettled": 2,
+         "friction_unsettled_steps": 50, "contact_steps": 200}  # fmt: skip
+    assert _unsettled(s) == "3 (2) | 50 of 200 (25.0 %)"
+    assert _unsettled({"contact_unsettled_steps": 0}) == "0 (0) | 0"
+    assert _unsettled({}) == "- | -"  # a run folder from before the counts
+
+
 def test_bad_contact_input_is_one_line_naming_the_key():
     for key, bad in (("wall_friction", -0.1), ("contact_stiffness", 0.0),
                      ("contact_tolerance", 0.9), ("contact_tolerance", 0.0)):  # fmt: skip
