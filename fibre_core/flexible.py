@@ -24,6 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .chain_lanes import lanes_workspace, step_lanes
 from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_planar, ldl_tensor, ldl_workspace
 from .chain_phases import bend_vector, forces, forces_planar, is_planar, update, update_planar
 from .chain_sweeps import (
@@ -40,7 +41,19 @@ from .contact import (
     SET_UNSETTLED,
     update_sphere,
 )
+from .simd import LANES
 from .walls import surely_clear, wall_distance
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _coefficients(d, mu, mass, inertia, dt):
+    """Sphere drag coefficients ``c_t`` (kg/s), ``c_r`` (kg m^2/s), ``mass / dt``, the
+    rotation rows' coefficient ``a_w = inertia / dt + c_r`` (also their scale ``w_ref``)
+    and the joint-force scale ``sx = a_w / h`` (``X = sx * Xs``), ``h = d / 2``."""
+    c_t = 3.0 * math.pi * mu * d
+    c_r = math.pi * mu * d**3
+    a_w = inertia / dt + c_r
+    return c_t, c_r, mass / dt, a_w, a_w / (0.5 * d)
 
 
 @njit(cache=True, error_model="numpy")
@@ -56,12 +69,8 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
     """
     av, bv, bw, bend, tang, sws, y, vnew, dist, nrm, act, fr, ainv, vfree, fac = ws
     h = 0.5 * d
-    c_t = 3.0 * math.pi * mu * d
-    c_r = math.pi * mu * d**3
-    m_dt = mass / dt
-    a_w = inertia / dt + c_r
+    c_t, c_r, m_dt, a_w, sx = _coefficients(d, mu, mass, inertia, dt)
     w_ref = a_w
-    sx = w_ref / h  # X = sx * Xs: scaled joint force
     with_walls = walls.shape[1] >= 2
     k_c, reach, mu_f, v_reg = cp[0], cp[1], cp[2], cp[3]
     tol, max_solves = cp[5], int(cp[6])
@@ -181,9 +190,57 @@ MAX_SUBSTEPS = 32
 
 
 @njit(cache=True, error_model="numpy")
+def _advance_chain(f, pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia,
+                   dt, defect, walls, cp, touch, gap, nsub, fric, planar_ok, ws, keep):  # fmt: skip
+    """One step of chain ``f`` alone (see :func:`flexible_step`), sub-stepped at a wall."""
+    o = offset[f]
+    n = nseg[f]
+    with_walls = walls.shape[1] >= 2
+    for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
+        for c in range(3):
+            keep[0, i, c] = pos[f, i, c]
+            keep[1, i, c] = z[f, i, c]
+            keep[2, i, c] = vel[f, i, c]
+            keep[3, i, c] = omega[f, i, c]
+    near, touched, worst, low, unsettled = _chain_step(
+        f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
+        walls, cp, planar_ok, fric, ws,
+    )  # fmt: skip
+    m = 1
+    if near:
+        turn = 0.0
+        for i in range(n):
+            for c in range(3):
+                turn = max(turn, abs(omega[f, i, c]), abs(keep[3, i, c]))
+        m = min(MAX_SUBSTEPS, int(math.ceil(math.sqrt(3.0) * turn * dt / MAX_CONTACT_ROTATION)))
+        if m > 1:
+            for i in range(n):
+                for c in range(3):
+                    pos[f, i, c] = keep[0, i, c]
+                    z[f, i, c] = keep[1, i, c]
+                    vel[f, i, c] = keep[2, i, c]
+                    omega[f, i, c] = keep[3, i, c]
+            touched, worst, low, unsettled = False, 0.0, 1e300, 0
+            for _ in range(m):
+                nr, tc, wk, lw, us = _chain_step(
+                    f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass,
+                    inertia, dt / m, walls, cp, planar_ok, fric, ws,
+                )  # fmt: skip
+                touched = touched or tc
+                unsettled |= us
+                worst = max(worst, wk)
+                low = min(low, lw)
+    nsub[f] = max(m, 1)
+    touch[f] = (PRESSED if touched else 0) | unsettled
+    defect[f] = worst
+    if low < 1e300:
+        gap[f] = low
+
+
+@njit(cache=True, error_model="numpy")
 def flexible_step(
     pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia, dt, defect,
-    walls, cp, touch, gap, nsub, fric, planar_ok=True,
+    walls, cp, touch, gap, nsub, fric, planar_ok=True, lanes=True,
 ):  # fmt: skip
     """Advance flexible chains one step in place (implicit drag, inertia and bending).
 
@@ -191,6 +248,9 @@ def flexible_step(
     z components (every 2D field), keeps only the unknowns (omega_z, X_x, X_y): its
     6x6-block system splits exactly and the 3x3-block sweep is solved instead (the
     other half has a zero right-hand side). ``planar_ok=False`` forces the full sweep.
+    Such planar chains of equal length, solved by LDL^T, are stepped four at a time,
+    one per vector lane (:mod:`fibre_core.chain_lanes`; bit for bit the same result;
+    ``lanes=False``: one at a time).
     A chain within reach of a wall takes the wall contact of :mod:`fibre_core.contact`
     in the same implicit step (full sweep with sphere coefficient tensors); if one of
     its segments turns by more than ``MAX_CONTACT_ROTATION`` in the step, the step is
@@ -227,51 +287,46 @@ def flexible_step(
         np.empty((nmax, 3)), ldl_workspace(nmax),
     )  # fmt: skip
     keep = np.empty((4, nmax, 3))
-    with_walls = walls.shape[1] >= 2
-    for f in range(pos.shape[0]):
-        o = offset[f]
-        if o < 0:
+    lws = lanes_workspace(nmax)
+    group = np.empty(LANES, dtype=np.int64)
+    fallback = np.zeros(LANES, dtype=np.bool_)
+    c_t, c_r, m_dt, a_w, sx = _coefficients(d, mu, mass, inertia, dt)
+    waiting = 0  # chains in ``group`` waiting for a full group of their length
+    for f in range(pos.shape[0] + 1):
+        last = f == pos.shape[0]
+        if not last and offset[f] < 0:
             continue
-        n = nseg[f]
-        for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
-            for c in range(3):
-                keep[0, i, c] = pos[f, i, c]
-                keep[1, i, c] = z[f, i, c]
-                keep[2, i, c] = vel[f, i, c]
-                keep[3, i, c] = omega[f, i, c]
-        near, touched, worst, low, unsettled = _chain_step(
-            f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
-            walls, cp, planar_ok, fric, ws,
+        lane_ok = (
+            lanes and not last and planar_ok and nseg[f] >= 2
+            and kb[f] * dt <= LDL_MAX_STIFFNESS * a_w
+            and is_planar(f, offset[f], nseg[f], z, vel, omega, u, grad)
         )  # fmt: skip
-        m = 1
-        if near:
-            turn = 0.0
-            for i in range(n):
-                for c in range(3):
-                    turn = max(turn, abs(omega[f, i, c]), abs(keep[3, i, c]))
-            m = min(MAX_SUBSTEPS, int(math.ceil(math.sqrt(3.0) * turn * dt / MAX_CONTACT_ROTATION)))
-            if m > 1:
-                for i in range(n):
-                    for c in range(3):
-                        pos[f, i, c] = keep[0, i, c]
-                        z[f, i, c] = keep[1, i, c]
-                        vel[f, i, c] = keep[2, i, c]
-                        omega[f, i, c] = keep[3, i, c]
-                touched, worst, low, unsettled = False, 0.0, 1e300, 0
-                for _ in range(m):
-                    nr, tc, wk, lw, us = _chain_step(
-                        f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass,
-                        inertia, dt / m, walls, cp, planar_ok, fric, ws,
-                    )  # fmt: skip
-                    touched = touched or tc
-                    unsettled |= us
-                    worst = max(worst, wk)
-                    low = min(low, lw)
-        nsub[f] = max(m, 1)
-        touch[f] = (PRESSED if touched else 0) | unsettled
-        defect[f] = worst
-        if low < 1e300:
-            gap[f] = low
+        if waiting and (last or (lane_ok and nseg[f] != nseg[group[0]])):
+            for m in range(waiting):  # an incomplete group: one chain at a time
+                _advance_chain(group[m], pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu,
+                               nu, mass, inertia, dt, defect, walls, cp, touch, gap, nsub,
+                               fric, planar_ok, ws, keep)  # fmt: skip
+            waiting = 0
+        if last:
+            break
+        if not lane_ok:
+            _advance_chain(f, pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass,
+                           inertia, dt, defect, walls, cp, touch, gap, nsub, fric, planar_ok,
+                           ws, keep)  # fmt: skip
+            continue
+        group[waiting] = f
+        waiting += 1
+        if waiting < LANES:
+            continue
+        step_lanes(group, nseg[f], offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_r,
+                   m_dt, inertia, dt, a_w, a_w, sx, walls, cp[1], lws, ws, defect, touch,
+                   nsub, fallback)  # fmt: skip
+        for m in range(LANES):  # a chain that may reach a wall: its own step, with contact
+            if fallback[m]:
+                _advance_chain(group[m], pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu,
+                               nu, mass, inertia, dt, defect, walls, cp, touch, gap, nsub,
+                               fric, planar_ok, ws, keep)  # fmt: skip
+        waiting = 0
 
 
 @njit(cache=True, error_model="numpy")

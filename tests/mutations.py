@@ -50,6 +50,7 @@ FAST_TESTS = (
     "tests/test_turbulence_refresh.py",
     "tests/test_fokker_planck.py",
     "tests/test_wall_law.py",
+    "tests/test_chain_lanes.py",
 )
 PYTHON = sys.executable
 
@@ -88,6 +89,8 @@ _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain
 _STEP_MODULES = {"rigid": "fibre_core/kernels.py", "flexible": "fibre_core/flexible.py"}
 #: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
 _SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py")
+#: ``k_b (bend[i + 1] - bend[i])`` in the one-chain sweeps (the bending torque of sphere i).
+_BEND_DIFFERENCE = r"(\bkb\w*(?:\[f\])?)\s*\*\s*\(\s*bend\[i \+ 1, (\w+)\]\s*-\s*bend\[i, \2\]\s*\)"
 
 MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
@@ -142,14 +145,18 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "bending-sign",
-        "flexible kernel: the bending torque k_b theta n flipped in every sweep (LU and LDL^T)",
-        tuple(
+        "flexible kernel: the bending torque k_b theta n flipped in every sweep (LU and LDL^T,"
+        " one chain or four in vector lanes)",
+        (
+            *(
+                Edit(path, _BEND_DIFFERENCE, r"\1 * (bend[i, \2] - bend[i + 1, \2])")
+                for path in _SWEEPS
+            ),
             Edit(
-                path,
-                r"(\bkb\w*(?:\[f\])?)\s*\*\s*\(\s*bend\[i \+ 1, (\w+)\]\s*-\s*bend\[i, \2\]\s*\)",
-                r"\1 * (bend[i, \2] - bend[i + 1, \2])",
-            )
-            for path in _SWEEPS
+                "fibre_core/chain_lanes.py",
+                r"vsub\(load3\(bendl, i \+ 1, 0\), load3\(bendl, i, 0\)\)",
+                "vsub(load3(bendl, i, 0), load3(bendl, i + 1, 0))",
+            ),
         ),
     ),
     Mutation(
@@ -184,6 +191,24 @@ MUTATIONS: tuple[Mutation, ...] = (
                 "fibre_core/contact.py",
                 r"(?m)^RELEASE_ITERATIONS = \d+$",
                 "RELEASE_ITERATIONS = 0",
+            ),
+        ),
+    ),
+    Mutation(
+        "lane-sweep-coupling-sign",
+        "planar chains stepped in vector lanes: the sign of the off-diagonal of the inverted"
+        " 2x2 joint pivot flipped in the lane sweep only",
+        (Edit("fibre_core/chain_lanes.py", r"vmul\(vneg\(s01\), inv\)", "vmul(s01, inv)"),),
+    ),
+    Mutation(
+        "lanes-skip-wall-contact",
+        "planar chains stepped in vector lanes: a chain within reach of a wall is stepped"
+        " freely in its lane instead of taking its own step with the contact",
+        (
+            Edit(
+                "fibre_core/chain_lanes.py",
+                r"if with_walls and not surely_clear\(walls, pos, f, n, vnew, dt, reach \+ d\):",
+                "if False:",
             ),
         ),
     ),

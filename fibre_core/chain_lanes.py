@@ -1,0 +1,189 @@
+"""Four planar flexible chains stepped side by side, one per vector lane (issue 14).
+
+:func:`fibre_core.chain_ldl.ldl_planar` solves one chain's system cell after cell: each
+cell depends on the one before, so one chain gives the compiler nothing to vectorise.
+Four chains of equal length do the same operations on different numbers, so
+:func:`ldl_planar_lanes` runs their sweeps in one loop on the four lanes of a machine
+vector (:mod:`fibre_core.simd`: the same IEEE operations in the same order, so each
+lane's result is bit for bit that of :func:`~fibre_core.chain_ldl.ldl_planar`; tested).
+
+:func:`step_lanes` is the free planar step of :func:`fibre_core.flexible._chain_step`
+(flow -> forces -> constraints -> update) for such a group: each chain's forces
+(:func:`~fibre_core.chain_phases.forces_planar`) are packed into the lane layout, the
+four sweeps run as one, then each chain takes its velocities and update. A chain that
+may come within reach of a wall in the step (:func:`fibre_core.walls.surely_clear`
+false) is left untouched and flagged: :func:`fibre_core.flexible.flexible_step` then
+steps it alone, with its contact, as before. The lane layout puts the lane index
+innermost: ``(n_max, k, 4)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .chain_phases import forces_planar, update_planar
+from .simd import LANES, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
+from .walls import surely_clear
+
+_OPT = dict(cache=True, error_model="numpy")
+
+
+@njit(cache=True)
+def lanes_workspace(nmax):
+    """Lane arrays for chains of up to ``nmax`` spheres: directions ``(nmax, 2, 4)``,
+    ``av (nmax, 1, 4)``, ``bv (nmax, 2, 4)``, ``bw_z (nmax, 1, 4)``, bend angles
+    ``(nmax + 1, 1, 4)``, bending constants ``(1, 1, 4)``, factors ``(nmax, 11, 4)`` and
+    the solution ``(nmax, 3, 4)`` (``omega_z, Xs_x, Xs_y``)."""
+    return (
+        np.empty((nmax, 2, LANES)), np.empty((nmax, 1, LANES)), np.empty((nmax, 2, LANES)),
+        np.empty((nmax, 1, LANES)), np.zeros((nmax + 1, 1, LANES)), np.empty((1, 1, LANES)),
+        np.empty((nmax, 11, LANES)), np.empty((nmax, 3, LANES)),
+    )  # fmt: skip
+
+
+@njit(**_OPT)
+def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, facl, yl):
+    """:func:`fibre_core.chain_ldl.ldl_planar` of four chains of ``n >= 2`` spheres at
+    once, chain ``l`` in lane ``l`` of every array: directions ``zl[i, c]`` (``c`` = x, y),
+    ``avl[i, 0]``, ``bvl[i, c]``, ``bwl[i, 0]`` (z), ``bendl[j, 0]`` (the bend angles,
+    ``bendl[j + 1]`` joint ``j``), the joint bending constants ``kbl[0, 0]``. The solution
+    goes to ``yl[i] = (omega_z, Xs_x, Xs_y)``. Operation for operation the scalar sweep."""
+    one = splat(1.0)
+    zero = splat(0.0)
+    kbv = load3(kbl, 0, 0)
+    k = vdiv(vmul(kbv, splat(dt)), splat(w_ref))  # kdt / w_ref
+    al = splat(a_w / w_ref)
+    shv = splat(sx / h)
+    hv = splat(h)
+    wv = splat(w_ref)
+    s = vadd(al, k)
+    kx0, kx1 = vneg(load3(zl, 0, 1)), load3(zl, 0, 0)
+    a0, a1 = load3(avl, 0, 0), load3(avl, 1, 0)
+    s00 = s11 = vmul(vneg(vadd(vdiv(one, a0), vdiv(one, a1))), shv)
+    s01 = zero
+    rx0 = vdiv(vneg(vsub(vdiv(load3(bvl, 0, 0), a0), vdiv(load3(bvl, 1, 0), a1))), hv)
+    rx1 = vdiv(vneg(vsub(vdiv(load3(bvl, 0, 1), a0), vdiv(load3(bvl, 1, 1), a1))), hv)
+    rn = m0 = m1 = gx0 = gx1 = zero
+    for i in range(n):
+        dbend = vsub(load3(bendl, i + 1, 0), load3(bendl, i, 0))
+        rot = vdiv(vadd(load3(bwl, i, 0), vmul(kbv, dbend)), wv)
+        r = rot if i == 0 else vadd(rn, rot)
+        if i > 0:
+            r = vsub(vsub(r, vmul(m0, gx0)), vmul(m1, gx1))
+        g = vdiv(one, s)
+        gw = vmul(g, r)
+        store3(facl, i, 0, gw)
+        if i == n - 1:
+            break
+        l0, l1 = vmul(g, kx0), vmul(g, kx1)
+        lww = vmul(vneg(k), g)
+        store3(facl, i, 1, l0)
+        store3(facl, i, 2, l1)
+        store3(facl, i, 3, lww)
+        s00 = vsub(s00, vmul(kx0, l0))
+        s01 = vsub(s01, vmul(kx0, l1))
+        s11 = vsub(s11, vmul(kx1, l1))
+        rx0 = vsub(rx0, vmul(kx0, gw))
+        rx1 = vsub(rx1, vmul(kx1, gw))
+        zp0, zp1 = vneg(load3(zl, i + 1, 1)), load3(zl, i + 1, 0)
+        m0, m1 = vsub(zp0, vmul(kx0, lww)), vsub(zp1, vmul(kx1, lww))
+        sn = vadd(vadd(vadd(al, k), k if i + 1 < n - 1 else zero), vmul(k, lww))
+        rn = vmul(k, gw)
+        inv = vdiv(one, vsub(vmul(s00, s11), vmul(s01, s01)))
+        h00, h01, h11 = vmul(s11, inv), vmul(vneg(s01), inv), vmul(s00, inv)
+        gx0, gx1 = vadd(vmul(h00, rx0), vmul(h01, rx1)), vadd(vmul(h01, rx0), vmul(h11, rx1))
+        lx0, lx1 = vadd(vmul(h00, m0), vmul(h01, m1)), vadd(vmul(h01, m0), vmul(h11, m1))
+        ap = load3(avl, i + 1, 0)
+        e = vdiv(shv, ap)
+        store3(facl, i, 4, gx0)
+        store3(facl, i, 5, gx1)
+        store3(facl, i, 6, lx0)
+        store3(facl, i, 7, lx1)
+        store3(facl, i, 8, vmul(e, h00))
+        store3(facl, i, 9, vmul(e, h01))
+        store3(facl, i, 10, vmul(e, h11))
+        s = vsub(vsub(sn, vmul(m0, lx0)), vmul(m1, lx1))
+        if i + 1 < n - 1:
+            kx0, kx1 = vsub(zp0, vmul(e, lx0)), vsub(zp1, vmul(e, lx1))
+            aq = load3(avl, i + 2, 0)
+            c1 = vmul(vneg(vadd(vdiv(one, ap), vdiv(one, aq))), shv)
+            ee = vmul(e, e)
+            s00, s01, s11 = vsub(c1, vmul(ee, h00)), vmul(vneg(ee), h01), vsub(c1, vmul(ee, h11))
+            t0 = vsub(vdiv(load3(bvl, i + 1, 0), ap), vdiv(load3(bvl, i + 2, 0), aq))
+            t1 = vsub(vdiv(load3(bvl, i + 1, 1), ap), vdiv(load3(bvl, i + 2, 1), aq))
+            rx0 = vsub(vdiv(vneg(t0), hv), vmul(e, gx0))
+            rx1 = vsub(vdiv(vneg(t1), hv), vmul(e, gx1))
+    w = load3(facl, n - 1, 0)
+    x0 = x1 = zero
+    store3(yl, n - 1, 0, w)
+    store3(yl, n - 1, 1, zero)
+    store3(yl, n - 1, 2, zero)
+    for i in range(n - 2, -1, -1):
+        f9 = load3(facl, i, 9)
+        nx0 = vsub(vsub(vsub(load3(facl, i, 4), vmul(load3(facl, i, 6), w)),
+                        vmul(load3(facl, i, 8), x0)), vmul(f9, x1))  # fmt: skip
+        nx1 = vsub(vsub(vsub(load3(facl, i, 5), vmul(load3(facl, i, 7), w)),
+                        vmul(f9, x0)), vmul(load3(facl, i, 10), x1))  # fmt: skip
+        x0, x1 = nx0, nx1
+        w = vsub(vsub(vsub(load3(facl, i, 0), vmul(load3(facl, i, 1), x0)),
+                      vmul(load3(facl, i, 2), x1)), vmul(load3(facl, i, 3), w))  # fmt: skip
+        store3(yl, i, 0, w)
+        store3(yl, i, 1, x0)
+        store3(yl, i, 2, x1)
+
+
+@njit(**_OPT)
+def step_lanes(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_r, m_dt,
+               inertia, dt, a_w, w_ref, sx, walls, reach, lws, ws, defect, touch, nsub,
+               fallback):  # fmt: skip
+    """The free planar step of the four chains ``group (4,)`` of ``n`` spheres (each
+    planar, :func:`~fibre_core.chain_phases.is_planar`, and solved by LDL^T): forces,
+    the four sweeps as one, velocities and update. ``lws``: :func:`lanes_workspace`;
+    ``ws``: the scratch of :func:`fibre_core.flexible._chain_step`. A chain that may
+    come within reach of a wall is not stepped: ``fallback[l]`` is set (else cleared)
+    and its state left as it was. Stepped chains get ``defect``, ``touch = 0``,
+    ``nsub = 1`` as from :func:`fibre_core.flexible.flexible_step`."""
+    av, bv, bw, bend, tang, _, y, vnew = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7]
+    zl, avl, bvl, bwl, bendl, kbl, facl, yl = lws
+    h = 0.5 * d
+    with_walls = walls.shape[1] >= 2
+    # ---- flow -> forces of each chain, packed into the lanes
+    for m in range(LANES):
+        f = group[m]
+        forces_planar(f, offset[f], n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt,
+                      inertia, dt, av, bv, bw, bend, tang)  # fmt: skip
+        kbl[0, 0, m] = kb[f]
+        for i in range(n):
+            zl[i, 0, m] = z[f, i, 0]
+            zl[i, 1, m] = z[f, i, 1]
+            avl[i, 0, m] = av[i]
+            bvl[i, 0, m] = bv[i, 0]
+            bvl[i, 1, m] = bv[i, 1]
+            bwl[i, 0, m] = bw[i, 2]
+        for j in range(n + 1):
+            bendl[j, 0, m] = bend[j, 2]
+    # ---- constraints: the four block LDL^T sweeps in one
+    ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, facl, yl)
+    # ---- velocities and update of each chain (a chain near a wall: left to its own step)
+    for m in range(LANES):
+        f = group[m]
+        for i in range(n):
+            y[i, 0] = y[i, 1] = y[i, 5] = 0.0
+            y[i, 2] = yl[i, 0, m]
+            y[i, 3] = yl[i, 1, m]
+            y[i, 4] = yl[i, 2, m]
+        for i in range(n):
+            ia = 1.0 / avl[i, 0, m]
+            for c in range(2):
+                xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
+                xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
+                vnew[i, c] = (bvl[i, c, m] + xm - xp) * ia
+            vnew[i, 2] = 0.0
+        if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
+            fallback[m] = True
+            continue
+        fallback[m] = False
+        defect[f] = update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
+        touch[f] = 0
+        nsub[f] = 1

@@ -1,0 +1,158 @@
+"""Planar flexible chains stepped four at a time in vector lanes (issue 14): the lane
+operations, the lane sweep and the whole step equal the one-chain code bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numba import njit
+
+from fibre_core import FibreProperties, release
+from fibre_core.chain_lanes import lanes_workspace, ldl_planar_lanes
+from fibre_core.chain_ldl import ldl_planar, ldl_workspace
+from fibre_core.contact import ContactModel
+from fibre_core.flexible import flexible_step
+from fibre_core.flows import LinearFlow
+from fibre_core.kernels import gather_points
+from fibre_core.simd import LANES, lane, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
+from fibre_core.walls import Walls
+
+
+@njit(cache=True)
+def _ops(a, b, out):
+    """Each lane operation on the lanes of ``a``, ``b (m, 1, 4)`` into ``out (m, 6, 4)``;
+    lane 0 of the splat of ``a[i, 0, 0]`` and the extracted lane into ``out[i, 6:8, 0]``."""
+    for i in range(a.shape[0]):
+        x, y = load3(a, i, 0), load3(b, i, 0)
+        store3(out, i, 0, vadd(x, y))
+        store3(out, i, 1, vsub(x, y))
+        store3(out, i, 2, vmul(x, y))
+        store3(out, i, 3, vdiv(x, y))
+        store3(out, i, 4, vneg(x))
+        store3(out, i, 5, splat(a[i, 0, 1]))
+        out[i, 6, 0] = lane(x, 2)
+
+
+def test_lane_operations_are_the_scalar_ones():
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((64, 1, LANES)) * 10.0 ** rng.integers(-300, 300, (64, 1, LANES))
+    b = rng.standard_normal((64, 1, LANES))
+    specials = [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e308]
+    a[:7, 0, 0], b[:7, 0, 1] = specials, specials
+    b[7, 0, :] = 0.0
+    out = np.zeros((64, 7, LANES))
+    with np.errstate(all="ignore"):
+        _ops(a, b, out)
+        want = [a + b, a - b, a * b, a / b, -a]
+    for k, w in enumerate(want):
+        got = out[:, k : k + 1]
+        assert np.array_equal(got, w, equal_nan=True), k
+        assert np.array_equal(np.signbit(got), np.signbit(w)), k  # -0.0 stays -0.0
+    assert np.array_equal(out[:, 5], np.repeat(a[:, 0, 1:2], LANES, axis=1), equal_nan=True)
+    assert np.array_equal(out[:, 6, 0], a[:, 0, 2], equal_nan=True)
+
+
+def _chain_inputs(rng, n):
+    """Inputs of one planar chain's sweep (the shapes of ``flexible._chain_step``)."""
+    ang = rng.uniform(0, np.pi) + np.cumsum(0.01 * rng.standard_normal(n))
+    z = np.zeros((n, 3))
+    z[:, 0], z[:, 1] = np.cos(ang), np.sin(ang)
+    bend = np.zeros((n + 1, 3))
+    bend[1:n, 2] = np.diff(ang)
+    av = 1e-6 * (1.0 + rng.random(n))
+    bv = np.zeros((n, 3))
+    bv[:, :2] = 1e-7 * rng.standard_normal((n, 2))
+    bw = np.zeros((n, 3))
+    bw[:, 2] = 1e-13 * rng.standard_normal(n)
+    return z, bend, av, bv, bw
+
+
+@pytest.mark.parametrize("n", [2, 3, 17, 40])
+def test_the_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
+    rng = np.random.default_rng(n)
+    d, dt, inertia_dt, c_r = 25e-6, 1e-5, 3e-13, 5e-14
+    a_w = inertia_dt + c_r
+    h = 0.5 * d
+    sx = a_w / h
+    kb = np.array([1e-9, 2.6e-14 / d, 3e-10, 7e-11])  # a different bending per lane
+    zl, avl, bvl, bwl, bendl, kbl, facl, yl = lanes_workspace(n)
+    want = np.zeros((LANES, n, 6))
+    tang = np.zeros((n + 1, 3))  # not read by the planar sweep
+    for m in range(LANES):
+        z, bend, av, bv, bw = _chain_inputs(rng, n)
+        ldl_planar(n, z, tang, bend, av, bv, bw, kb[m], kb[m] * dt, a_w, a_w, sx, h,
+                   ldl_workspace(n), want[m])  # fmt: skip
+        zl[:, :, m], avl[:, 0, m], bvl[:, :, m] = z[:, :2], av, bv[:, :2]
+        bwl[:, 0, m], bendl[:, 0, m], kbl[0, 0, m] = bw[:, 2], bend[:, 2], kb[m]
+    ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, a_w, sx, h, facl, yl)
+    assert np.abs(want[:, :, 2]).max() > 0 and np.abs(want[:, : n - 1, 3:5]).max() > 0
+    for m in range(LANES):
+        assert np.array_equal(yl[:, :, m], want[m, :, 2:5]), m
+
+
+H = 0.02
+WALLS = Walls.from_heights((-1.0, 1.0), (H, H))
+
+
+def _population():
+    """Chains that take every path of ``flexible_step``: four groups of four planar
+    chains of 40 spheres (one group near the lower wall, where the contact takes over),
+    an incomplete group, chains of another length between them, an out-of-plane chain,
+    a stiff one (pivoted LU) and an inactive one."""
+    props = FibreProperties()
+    rng = np.random.default_rng(7)
+    n_f = 24
+    y = rng.uniform(-4e-3, 4e-3, n_f)
+    y[4:8] = -0.5 * H + np.array([0.15, 0.2, 0.9, 3.0]) * 1e-3  # reach the wall
+    lengths = np.full(n_f, 1e-3)
+    lengths[[2, 13]] = 0.5e-3
+    ei = np.full(n_f, 2.6e-14)
+    ei[10] = 1e-9  # k_b dt / a_w far above chain_ldl.LDL_MAX_STIFFNESS
+    centres = np.zeros((n_f, 3))
+    centres[:, 1] = y
+    st = release(props, centres, rng.uniform(0, np.pi, n_f), lengths, ei)
+    st.f_dir[15, :, 2] = 0.05  # out of plane
+    st.f_dir[15] /= np.linalg.norm(st.f_dir[15], axis=1, keepdims=True)
+    return st
+
+
+def _run(lanes, steps=250, dt=2e-6):
+    st = _population()
+    rate = 1.5e4
+    flow = LinearFlow(((0, rate, 0), (0, 0, 0), (0, 0, 0)), (rate * H / 2, -0.3, 0), walls=WALLS)
+    p = st.props
+    fid = st.flexible_ids
+    n_f = fid.size
+    nseg = np.ascontiguousarray(st.nseg[fid])
+    kb = np.ascontiguousarray(st.ei[fid] / p.diameter)
+    active = np.ones(n_f, dtype=bool)
+    active[20] = False
+    off = np.zeros(n_f, dtype=np.int64)
+    cp = ContactModel().params(p.diameter, p.mass)
+    walls = WALLS.arrays()
+    out = dict(defect=np.zeros(n_f), touch=np.zeros(n_f, np.int8), gap=np.full(n_f, 1e300),
+               nsub=np.ones(n_f, np.int64), fric=np.zeros((n_f, st.n_max)))  # fmt: skip
+    touched = np.zeros(n_f, dtype=bool)
+    for _ in range(steps):
+        u, grad = flow.evaluate(gather_points(st.f_pos, nseg, active, off))
+        flexible_step(st.f_pos, st.f_dir, st.f_vel, st.f_omega, nseg, kb, off, u, grad,
+                      p.diameter, p.mu, p.viscosity, p.mass, p.inertia, dt, out["defect"],
+                      walls, cp, out["touch"], out["gap"], out["nsub"], out["fric"], True,
+                      lanes)  # fmt: skip
+        touched |= out["touch"] != 0
+    return st, out, touched
+
+
+def test_the_step_in_lanes_is_the_step_one_chain_at_a_time():
+    a, out_a, touched = _run(True)
+    b, out_b, _ = _run(False)
+    for name in ("f_pos", "f_dir", "f_vel", "f_omega"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for name in out_a:
+        assert np.array_equal(out_a[name], out_b[name]), name
+    # the population took the paths it was built for
+    assert touched[4:8].sum() >= 2 and not touched[8:].any()
+    assert np.abs(a.f_dir[15, :, 2]).max() > 0.01
+    assert np.array_equal(a.f_pos[20], _population().f_pos[20])  # inactive: not moved
+    moved = np.abs(a.f_pos - _population().f_pos).max(axis=(1, 2))
+    assert (np.delete(moved, 20) > 1e-5).all()
