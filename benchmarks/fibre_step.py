@@ -17,7 +17,7 @@ division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
   6x6 system, vorticity) + 42 for the direction (``rotate``) and ~330 per fibre for the
   6x6 solve: ~80 per sphere at 40 spheres;
 * flexible, planar (``flexible._chain_step`` with the planar path of
-  ``chain_phases`` + ``chain_ldl.ldl_planar``): forces 20, joint bend (the series of
+  ``chain_phases`` + ``chain_planar.ldl_planar``): forces 20, joint bend (the series of
   ``chain_phases.joint_angle``) and tangent 33, block LDL^T sweep ~110 (1x1 and 2x2
   pivots: factor and forward ~94, back-substitution 18), velocities 11, update (one
   rotation about e_z per segment) 43, joint defect and closure 30: ~250 (before this

@@ -1,11 +1,11 @@
 """Four planar flexible chains stepped side by side, one per vector lane (issue 14).
 
-:func:`fibre_core.chain_ldl.ldl_planar` solves one chain's system cell after cell: each
+:func:`fibre_core.chain_planar.ldl_planar` solves one chain's system cell after cell: each
 cell depends on the one before, so one chain gives the compiler nothing to vectorise.
 Four chains of equal length do the same operations on different numbers, so
 :func:`ldl_planar_lanes` runs their sweeps in one loop on the four lanes of a machine
 vector (:mod:`fibre_core.simd`: the same IEEE operations in the same order, so each
-lane's result is bit for bit that of :func:`~fibre_core.chain_ldl.ldl_planar`; tested).
+lane's result is bit for bit that of :func:`~fibre_core.chain_planar.ldl_planar`; tested).
 
 :func:`step_lanes` is the free planar step of :func:`fibre_core.flexible._chain_step`
 (flow -> forces -> constraints -> update) for such a group: each chain's forces
@@ -44,7 +44,7 @@ def lanes_workspace(nmax):
 
 @njit(**_OPT)
 def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, facl, yl):
-    """:func:`fibre_core.chain_ldl.ldl_planar` of four chains of ``n >= 2`` spheres at
+    """:func:`fibre_core.chain_planar.ldl_planar` of four chains of ``n >= 2`` spheres at
     once, chain ``l`` in lane ``l`` of every array: directions ``zl[i, c]`` (``c`` = x, y),
     ``avl[i, 0]``, ``bvl[i, c]``, ``bwl[i, 0]`` (z), ``bendl[j, 0]`` (the bend angles,
     ``bendl[j + 1]`` joint ``j``), the joint bending constants ``kbl[0, 0]``. The solution

@@ -2,7 +2,6 @@
 ``[omega_i, Xs_i]`` of :func:`fibre_core.flexible.flexible_step` (its conventions, the
 rows of :mod:`fibre_core.chain_sweeps`) factorised without pivoting, exploiting symmetry.
 
-``ldl_planar``: the exactly split in-plane half of a planar chain (1x1 and 2x2 pivots);
 ``ldl_full``: an out-of-plane chain; ``ldl_tensor``: a chain with sphere coefficient
 *tensors* (pressed on a wall). The two 6x6 sweeps share :func:`_ldl6`.
 
@@ -282,74 +281,3 @@ def ldl_tensor(n, z, tang, bend, ainv, vfree, bw, kb_full, kdt, a_w, w_ref, sx, 
     # av, bv unread with a tensor: placeholders of their types (numba prunes only ``None``)
     _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sx / h, h, vfree[0], vfree, ainv,
           vfree, fac, y)  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy")
-def ldl_planar(n, z, tang, bend, av, bv, bw, kb, kdt, a_w, w_ref, sx, h, fac, y):
-    """Block LDL^T on the in-plane unknowns ``omega_z, (Xs_x, Xs_y)`` of a planar chain.
-
-    The in-plane half of :func:`ldl_full` (same scalings; ``P_zz = 1`` in the plane):
-    1x1 omega pivots, 2x2 Xs pivots, no pivoting (quasi-definite, see the module
-    docstring). ``fac`` holds the factors (11 a cell); the solution goes to ``y (n, 6)``
-    in the full layout (zeros out of plane). Flops per cell: ~75 (factor and forward),
-    18 (back-substitution).
-    """
-    al = a_w / w_ref
-    k = kdt / w_ref
-    sh = sx / h
-    s = al + k if n > 1 else al
-    kx0, kx1 = -z[0, 1], z[0, 0]
-    s00 = s11 = -(1.0 / av[0] + 1.0 / av[1]) * sh if n > 1 else 1.0
-    s01 = rx0 = rx1 = 0.0
-    if n > 1:
-        rx0 = -(bv[0, 0] / av[0] - bv[1, 0] / av[1]) / h
-        rx1 = -(bv[0, 1] / av[0] - bv[1, 1] / av[1]) / h
-    rn = m0 = m1 = gx0 = gx1 = 0.0
-    for i in range(n):
-        rot = (bw[i, 2] + kb * (bend[i + 1, 2] - bend[i, 2])) / w_ref
-        r = rot if i == 0 else rn + rot
-        if i > 0:
-            r = r - m0 * gx0 - m1 * gx1  # the Schur update of the elimination of Xs_{i-1}
-        g = 1.0 / s
-        gw = g * r
-        fac[i, 0] = gw
-        if i == n - 1:
-            break
-        l0, l1 = g * kx0, g * kx1
-        lww = -k * g
-        fac[i, 1], fac[i, 2], fac[i, 3] = l0, l1, lww
-        s00 -= kx0 * l0
-        s01 -= kx0 * l1
-        s11 -= kx1 * l1
-        rx0 -= kx0 * gw
-        rx1 -= kx1 * gw
-        zp0, zp1 = -z[i + 1, 1], z[i + 1, 0]
-        m0, m1 = zp0 - kx0 * lww, zp1 - kx1 * lww
-        sn = al + k + (k if i + 1 < n - 1 else 0.0) + k * lww
-        rn = k * gw
-        inv = 1.0 / (s00 * s11 - s01 * s01)
-        h00, h01, h11 = s11 * inv, -s01 * inv, s00 * inv
-        gx0, gx1 = h00 * rx0 + h01 * rx1, h01 * rx0 + h11 * rx1
-        lx0, lx1 = h00 * m0 + h01 * m1, h01 * m0 + h11 * m1
-        e = sh / av[i + 1]
-        fac[i, 4], fac[i, 5], fac[i, 6], fac[i, 7] = gx0, gx1, lx0, lx1
-        fac[i, 8], fac[i, 9], fac[i, 10] = e * h00, e * h01, e * h11
-        s = sn - m0 * lx0 - m1 * lx1
-        if i + 1 < n - 1:
-            kx0, kx1 = zp0 - e * lx0, zp1 - e * lx1
-            c1 = -(1.0 / av[i + 1] + 1.0 / av[i + 2]) * sh
-            ee = e * e
-            s00, s01, s11 = c1 - ee * h00, -ee * h01, c1 - ee * h11
-            rx0 = -(bv[i + 1, 0] / av[i + 1] - bv[i + 2, 0] / av[i + 2]) / h - e * gx0
-            rx1 = -(bv[i + 1, 1] / av[i + 1] - bv[i + 2, 1] / av[i + 2]) / h - e * gx1
-    w = fac[n - 1, 0]
-    x0 = x1 = 0.0
-    y[n - 1, 2] = w
-    y[n - 1, 3] = y[n - 1, 4] = 0.0
-    for i in range(n - 2, -1, -1):
-        x0, x1 = (fac[i, 4] - fac[i, 6] * w - fac[i, 8] * x0 - fac[i, 9] * x1,
-                  fac[i, 5] - fac[i, 7] * w - fac[i, 9] * x0 - fac[i, 10] * x1)  # fmt: skip
-        w = fac[i, 0] - fac[i, 1] * x0 - fac[i, 2] * x1 - fac[i, 3] * w
-        y[i, 2], y[i, 3], y[i, 4] = w, x0, x1
-    for i in range(n):
-        y[i, 0] = y[i, 1] = y[i, 5] = 0.0

@@ -25,8 +25,9 @@ import numpy as np
 from numba import njit
 
 from .chain_lanes import lanes_workspace, step_lanes
-from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_planar, ldl_tensor, ldl_workspace
+from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_tensor, ldl_workspace
 from .chain_phases import bend_vector, forces, forces_planar, is_planar, update, update_planar
+from .chain_planar import ldl_planar, ldl_planar_tensor
 from .chain_sweeps import (
     _contact_tensors,
     _sweep_full,
@@ -142,7 +143,10 @@ def _chain_step(f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, in
                 settled = True
                 break
             _contact_tensors(n, av, bv, act, dist, nrm, fr, cn, k_c, reach, ainv, vfree)
-            if ldl:
+            if ldl and planar:  # the split in-plane half (walls and normals in the plane)
+                ldl_planar_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w,
+                                  w_ref, sx, h, fac, y)  # fmt: skip
+            elif ldl:
                 ldl_tensor(n, z[f], tang, bend, ainv, vfree, bw, kb[f], kdt, a_w, w_ref,
                            sx, h, fac, y)  # fmt: skip
             else:

@@ -88,7 +88,7 @@ _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain
 #: The modules defining each kernel's drag coefficients ``c_t``, ``c_r``.
 _STEP_MODULES = {"rigid": "fibre_core/kernels.py", "flexible": "fibre_core/flexible.py"}
 #: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
-_SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py")
+_SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py", "fibre_core/chain_planar.py")
 #: ``k_b (bend[i + 1] - bend[i])`` in the one-chain sweeps (the bending torque of sphere i).
 _BEND_DIFFERENCE = r"(\bkb\w*(?:\[f\])?)\s*\*\s*\(\s*bend\[i \+ 1, (\w+)\]\s*-\s*bend\[i, \2\]\s*\)"
 
@@ -161,15 +161,28 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "bending-sign-3d-sweep",
-        "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, wall;"
-        " the rotation rows shared by the free and wall-contact sweeps, LU and LDL^T)",
+        "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, and"
+        " their wall contact; the rotation rows shared by the free and wall-contact sweeps, LU"
+        " and LDL^T)",
         tuple(
             Edit(
                 path,
                 r"(\bkb_full)\s*\*\s*\(\s*bend\[i \+ 1, (c|\d)\]\s*-\s*bend\[i, \2\]\s*\)",
                 r"\1 * (bend[i, \2] - bend[i + 1, \2])",
             )
-            for path in _SWEEPS
+            for path in _SWEEPS[:2]
+        ),
+    ),
+    Mutation(
+        "bending-sign-planar-wall",
+        "flexible kernel: the bending torque flipped in the planar sweep of a chain pressed on"
+        " a wall only (chain_planar.ldl_planar_tensor)",
+        (
+            Edit(
+                "fibre_core/chain_planar.py",
+                r"(def ldl_planar_tensor[\s\S]*?kb \* \()bend\[i \+ 1, 2\] - bend\[i, 2\]\)",
+                r"\1bend[i, 2] - bend[i + 1, 2])",
+            ),
         ),
     ),
     Mutation(

@@ -9,7 +9,8 @@ from numba import njit
 
 from fibre_core import FibreProperties, release
 from fibre_core.chain_lanes import lanes_workspace, ldl_planar_lanes
-from fibre_core.chain_ldl import ldl_planar, ldl_workspace
+from fibre_core.chain_ldl import ldl_workspace
+from fibre_core.chain_planar import ldl_planar
 from fibre_core.contact import ContactModel
 from fibre_core.flexible import flexible_step
 from fibre_core.flows import LinearFlow

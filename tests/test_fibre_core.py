@@ -432,8 +432,9 @@ def test_tensor_sweep_with_scalar_coefficients_is_the_full_sweep():
 def test_ldl_sweeps_solve_the_lu_sweeps_system(k_over_a):
     # the block LDL^T sweeps (chain_ldl) and the pivoted-LU block Thomas (chain_sweeps)
     # solve the same system: free 3D, wall tensor and planar, to round-off up to the
-    # stiffness ratio chain_ldl.LDL_MAX_STIFFNESS where flexible_step takes them
-    from fibre_core import chain_ldl, chain_sweeps
+    # stiffness ratio chain_ldl.LDL_MAX_STIFFNESS where flexible_step takes them; the
+    # planar sweeps (chain_planar) free and pressed on a wall
+    from fibre_core import chain_ldl, chain_planar, chain_sweeps
 
     assert k_over_a <= chain_ldl.LDL_MAX_STIFFNESS
     rng = np.random.default_rng(7)
@@ -453,10 +454,28 @@ def test_ldl_sweeps_solve_the_lu_sweeps_system(k_over_a):
             chain_sweeps._sweep_planar(
                 n, zz, tang, bend, av, bv, bw, *args, chain_sweeps.sweep_workspace(n), y_lu
             )
-            chain_ldl.ldl_planar(
+            chain_planar.ldl_planar(
                 n, zz, tang, bend, av, bv, bw, *args, chain_ldl.ldl_workspace(n), y_ldl
             )
             out[name] = (y_lu, y_ldl)
+            # pressed on a wall: in-plane normals n and sliding directions s (Newton's
+            # friction: a drag across s), the tensors' in-plane block and zz only
+            ainv = np.zeros((n, 3, 3))
+            for i in range(n):
+                nv = np.array([np.cos(i), np.sin(i), 0.0])
+                sv = np.array([-np.sin(i), np.cos(i), 0.0])
+                gn, gs = (-0.9, 0.4) if i % 3 == 0 else (0.0, 0.0)
+                ainv[i] = (np.eye(3) + gn * np.outer(nv, nv) + gs * np.outer(sv, sv)) / av[i]
+            vfree = np.einsum("irc,ic->ir", ainv, bv)
+            y_lu, y_ldl = np.zeros((n, 6)), np.zeros((n, 6))
+            chain_sweeps._sweep_tensor(
+                n, zz, tang, bend, ainv, vfree, bw, *args, chain_sweeps.sweep_workspace(n), y_lu
+            )
+            chain_planar.ldl_planar_tensor(
+                n, zz, tang, bend, ainv, vfree, bw, *args, chain_ldl.ldl_workspace(n), y_ldl
+            )
+            assert not y_lu[:, [0, 1, 5]].any()  # the out-of-plane half is exactly zero
+            out["planar tensor"] = (y_lu, y_ldl)
             continue
         chain_sweeps._sweep_full(
             n, zz, tang, bend, av, bv, bw, *args, chain_sweeps.sweep_workspace(n), y_lu
