@@ -174,14 +174,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         ),
     ),
     Mutation(
-        "bending-sign-planar-wall",
-        "flexible kernel: the bending torque flipped in the planar sweep of a chain pressed on"
-        " a wall only (chain_planar.ldl_planar_tensor)",
+        "planar-wall-sweep-schur-sign",
+        "flexible kernel, a planar chain pressed on a wall: the sign of the Schur update of"
+        " the next joint pivot flipped (chain_planar's tensor path only)",
         (
             Edit(
                 "fibre_core/chain_planar.py",
-                r"(def ldl_planar_tensor[\s\S]*?kb \* \()bend\[i \+ 1, 2\] - bend\[i, 2\]\)",
-                r"\1bend[i, 2] - bend[i + 1, 2])",
+                r"\* sh - \(e00 \* q00 \+ e01 \* q10\)",
+                "* sh + (e00 * q00 + e01 * q10)",
             ),
         ),
     ),
