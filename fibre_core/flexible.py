@@ -194,54 +194,6 @@ MAX_SUBSTEPS = 32
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_chain(f, pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia,
-                   dt, defect, walls, cp, touch, gap, nsub, fric, planar_ok, ws, keep):  # fmt: skip
-    """One step of chain ``f`` alone (see :func:`flexible_step`), sub-stepped at a wall."""
-    o = offset[f]
-    n = nseg[f]
-    with_walls = walls.shape[1] >= 2
-    for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
-        for c in range(3):
-            keep[0, i, c] = pos[f, i, c]
-            keep[1, i, c] = z[f, i, c]
-            keep[2, i, c] = vel[f, i, c]
-            keep[3, i, c] = omega[f, i, c]
-    near, touched, worst, low, unsettled = _chain_step(
-        f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
-        walls, cp, planar_ok, fric, ws,
-    )  # fmt: skip
-    m = 1
-    if near:
-        turn = 0.0
-        for i in range(n):
-            for c in range(3):
-                turn = max(turn, abs(omega[f, i, c]), abs(keep[3, i, c]))
-        m = min(MAX_SUBSTEPS, int(math.ceil(math.sqrt(3.0) * turn * dt / MAX_CONTACT_ROTATION)))
-        if m > 1:
-            for i in range(n):
-                for c in range(3):
-                    pos[f, i, c] = keep[0, i, c]
-                    z[f, i, c] = keep[1, i, c]
-                    vel[f, i, c] = keep[2, i, c]
-                    omega[f, i, c] = keep[3, i, c]
-            touched, worst, low, unsettled = False, 0.0, 1e300, 0
-            for _ in range(m):
-                nr, tc, wk, lw, us = _chain_step(
-                    f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass,
-                    inertia, dt / m, walls, cp, planar_ok, fric, ws,
-                )  # fmt: skip
-                touched = touched or tc
-                unsettled |= us
-                worst = max(worst, wk)
-                low = min(low, lw)
-    nsub[f] = max(m, 1)
-    touch[f] = (PRESSED if touched else 0) | unsettled
-    defect[f] = worst
-    if low < 1e300:
-        gap[f] = low
-
-
-@njit(cache=True, error_model="numpy")
 def flexible_step(
     pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass, inertia, dt, defect,
     walls, cp, touch, gap, nsub, fric, planar_ok=True, lanes=True,
@@ -295,6 +247,8 @@ def flexible_step(
     group = np.empty(LANES, dtype=np.int64)
     fallback = np.zeros(LANES, dtype=np.bool_)
     c_t, c_r, m_dt, a_w, sx = _coefficients(d, mu, mass, inertia, dt)
+    solo = np.empty(pos.shape[0], dtype=np.int64)  # chains stepped one at a time
+    n_solo = 0
     waiting = 0  # chains in ``group`` waiting for a full group of their length
     for f in range(pos.shape[0] + 1):
         last = f == pos.shape[0]
@@ -307,16 +261,14 @@ def flexible_step(
         )  # fmt: skip
         if waiting and (last or (lane_ok and nseg[f] != nseg[group[0]])):
             for m in range(waiting):  # an incomplete group: one chain at a time
-                _advance_chain(group[m], pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu,
-                               nu, mass, inertia, dt, defect, walls, cp, touch, gap, nsub,
-                               fric, planar_ok, ws, keep)  # fmt: skip
+                solo[n_solo] = group[m]
+                n_solo += 1
             waiting = 0
         if last:
             break
         if not lane_ok:
-            _advance_chain(f, pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu, nu, mass,
-                           inertia, dt, defect, walls, cp, touch, gap, nsub, fric, planar_ok,
-                           ws, keep)  # fmt: skip
+            solo[n_solo] = f
+            n_solo += 1
             continue
         group[waiting] = f
         waiting += 1
@@ -327,10 +279,55 @@ def flexible_step(
                    nsub, fallback)  # fmt: skip
         for m in range(LANES):  # a chain that may reach a wall: its own step, with contact
             if fallback[m]:
-                _advance_chain(group[m], pos, z, vel, omega, nseg, kb, offset, u, grad, d, mu,
-                               nu, mass, inertia, dt, defect, walls, cp, touch, gap, nsub,
-                               fric, planar_ok, ws, keep)  # fmt: skip
+                solo[n_solo] = group[m]
+                n_solo += 1
         waiting = 0
+    # the other chains one at a time (the chains are independent: the order of their
+    # steps changes no result), sub-stepped at a wall
+    with_walls = walls.shape[1] >= 2
+    for q in range(n_solo):
+        f = solo[q]
+        o = offset[f]
+        n = nseg[f]
+        for i in range(n if with_walls else 0):  # kept for a redo in sub-steps (at a wall)
+            for c in range(3):
+                keep[0, i, c] = pos[f, i, c]
+                keep[1, i, c] = z[f, i, c]
+                keep[2, i, c] = vel[f, i, c]
+                keep[3, i, c] = omega[f, i, c]
+        near, touched, worst, low, unsettled = _chain_step(
+            f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass, inertia, dt,
+            walls, cp, planar_ok, fric, ws,
+        )  # fmt: skip
+        m = 1
+        if near:
+            turn = 0.0
+            for i in range(n):
+                for c in range(3):
+                    turn = max(turn, abs(omega[f, i, c]), abs(keep[3, i, c]))
+            m = min(MAX_SUBSTEPS, int(math.ceil(math.sqrt(3.0) * turn * dt / MAX_CONTACT_ROTATION)))
+            if m > 1:
+                for i in range(n):
+                    for c in range(3):
+                        pos[f, i, c] = keep[0, i, c]
+                        z[f, i, c] = keep[1, i, c]
+                        vel[f, i, c] = keep[2, i, c]
+                        omega[f, i, c] = keep[3, i, c]
+                touched, worst, low, unsettled = False, 0.0, 1e300, 0
+                for _ in range(m):
+                    nr, tc, wk, lw, us = _chain_step(
+                        f, o, pos, z, vel, omega, nseg, kb, u, grad, d, mu, nu, mass,
+                        inertia, dt / m, walls, cp, planar_ok, fric, ws,
+                    )  # fmt: skip
+                    touched = touched or tc
+                    unsettled |= us
+                    worst = max(worst, wk)
+                    low = min(low, lw)
+        nsub[f] = max(m, 1)
+        touch[f] = (PRESSED if touched else 0) | unsettled
+        defect[f] = worst
+        if low < 1e300:
+            gap[f] = low
 
 
 @njit(cache=True, error_model="numpy")
