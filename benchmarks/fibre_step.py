@@ -20,8 +20,10 @@ division or square root 1, ``atan2``, ``sin``/``cos`` not counted):
   ``chain_phases`` + ``chain_planar.ldl_planar``): forces 20, joint bend (the series of
   ``chain_phases.joint_angle``) and tangent 33, block LDL^T sweep ~110 (1x1 and 2x2
   pivots: factor and forward ~94, back-substitution 18), velocities 11, update (one
-  rotation about e_z per segment) 43, joint defect and closure 30: ~250 (before this
-  round's planar path, ~290; the pivoted-LU block Thomas of
+  rotation about e_z per segment) 43, joint defect and closure 30: ~250 (the same
+  count when four chains of equal length run the sweep in vector lanes,
+  ``chain_lanes``: the same operations, four per instruction; before the planar path,
+  ~290; the pivoted-LU block Thomas of
   ``chain_sweeps._sweep_planar``, still taken by stiff chains, ``kb dt / a_w >
   chain_ldl.LDL_MAX_STIFFNESS``: sweep 150, ~290);
 * flexible, 3D (``chain_ldl.ldl_full``): the block LDL^T sweep with 3x3 pivots ~640
