@@ -5,16 +5,19 @@
     The articulated chain: joint forces ``X_j`` and angular velocities ``omega_i``
     from one block-tridiagonal system per fibre (6x6 blocks, Eq. 11 with drag,
     inertia and the bending stiffness implicit), solved by block LDL^T (stiff chains:
-    block Thomas); a chain in a
-    plane in a 2D flow solves the exactly decoupled in-plane 3x3-block half. Positions
-    are then rebuilt from the directions about the centroid so the joints stay
-    closed; the pre-correction joint defect is returned. A chain within reach of a
-    wall whose segments turn by more than ``MAX_CONTACT_ROTATION`` in one step is
-    sub-stepped (that chain only; issues 11 and 15).
+    block Thomas); a chain in a plane in a 2D flow solves the exactly decoupled
+    in-plane 3x3-block half, free or pressed on a wall, and four such free chains of
+    equal length solve theirs side by side in vector lanes. Positions are then
+    rebuilt from the directions about the centroid so the joints stay closed; the
+    pre-correction joint defect is returned. A chain within reach of a wall whose
+    segments turn by more than ``MAX_CONTACT_ROTATION`` in one step is sub-stepped
+    (that chain only; issues 11 and 15).
 
 The forces and the update of the step are in :mod:`fibre_core.chain_phases`, the block
-sweeps in :mod:`fibre_core.chain_ldl` (block LDL^T) and :mod:`fibre_core.chain_sweeps`
-(block Thomas with pivoted LU: stiff chains).
+sweeps in :mod:`fibre_core.chain_ldl` (block LDL^T, 6x6 blocks),
+:mod:`fibre_core.chain_planar` (block LDL^T of a planar chain),
+:mod:`fibre_core.chain_lanes` (four planar chains in vector lanes) and
+:mod:`fibre_core.chain_sweeps` (block Thomas with pivoted LU: stiff chains).
 """
 
 from __future__ import annotations
