@@ -92,6 +92,7 @@ bench: setup openfoam
 	$(VPY) benchmarks/compile_time.py
 	$(VPY) benchmarks/fibre_step.py
 	$(VPY) benchmarks/fibre_3d.py
+	$(VPY) benchmarks/chain_lanes.py
 	$(VPY) benchmarks/interpolation.py --case-dir $(BENCH_FLOW)/case
 	$(VPY) benchmarks/headbox_fibres.py --runs $(RUNS) --case $(CASE)
 	$(VPY) benchmarks/time_step.py --runs $(RUNS) --case $(CASE)

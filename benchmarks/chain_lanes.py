@@ -1,0 +1,96 @@
+"""The flexible kernel with and without vector lanes: like with like, on one core.
+
+``fibre_core.flexible.flexible_step`` steps four free planar chains of equal length at a
+time in vector lanes (``fibre_core.chain_lanes``); ``lanes=False`` steps every chain
+alone. Both give the same numbers bit for bit (asserted here on the final state), so this
+times one algorithm with the same outputs, only the lanes differing. Planar chains (E I =
+2.6e-14 N m^2, d = 25 um) in simple shear, the kernel alone (the flow is evaluated
+outside the timed call), CPU seconds (``time.process_time``), the best of ``--repeat``
+runs of ``--steps`` steps after a warm-up (numba's cache: warm).
+
+    OMP_NUM_THREADS=1 python benchmarks/chain_lanes.py [--steps N] [--repeat R] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from fibre_core import FibreProperties, release, simple_shear  # noqa: E402
+from fibre_core.contact import NO_CONTACT  # noqa: E402
+from fibre_core.flexible import flexible_step  # noqa: E402
+from fibre_core.kernels import gather_points  # noqa: E402
+from fibre_core.walls import NO_WALLS  # noqa: E402
+
+
+def run(lanes: bool, steps: int, n_fibres: int, n_seg: int) -> tuple[object, float]:
+    """``steps`` steps of 1e-5 s; returns the state and the kernel's CPU time (s)."""
+    props = FibreProperties()
+    rng = np.random.default_rng(0)
+    centres = np.zeros((n_fibres, 3))
+    centres[:, 1] = rng.uniform(-1e-3, 1e-3, n_fibres)
+    st = release(props, centres, rng.uniform(0, np.pi, n_fibres), n_seg * props.diameter, 2.6e-14)
+    flow = simple_shear(100.0)
+    p = st.props
+    fid = st.flexible_ids
+    nseg = np.ascontiguousarray(st.nseg[fid])
+    off = np.zeros(fid.size, np.int64)
+    active = np.ones(fid.size, bool)
+    kb = np.ascontiguousarray(st.ei[fid] / p.diameter)
+    defect = np.zeros(fid.size)
+    cpu = 0.0
+    for _ in range(steps):
+        u, grad = flow.evaluate(gather_points(st.f_pos, nseg, active, off))
+        t0 = time.process_time()
+        flexible_step(st.f_pos, st.f_dir, st.f_vel, st.f_omega, nseg, kb, off, u, grad,
+                      p.diameter, p.mu, p.viscosity, p.mass, p.inertia, 1e-5, defect, NO_WALLS,
+                      NO_CONTACT, np.zeros(fid.size, np.int8), np.zeros(fid.size),
+                      np.ones(fid.size, np.int64), np.zeros((fid.size, st.n_max)), True,
+                      lanes)  # fmt: skip
+        cpu += time.process_time() - t0
+    return st, cpu
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    run(True, 2, 8, 10)  # compile / load the cache
+    run(False, 2, 8, 10)
+    rows = []
+    for n_fibres, n_seg in ((198, 10), (198, 40), (198, 160), (800, 40)):
+        best = {}
+        for _ in range(args.repeat):
+            for lanes in (True, False):
+                st, cpu = run(lanes, args.steps, n_fibres, n_seg)
+                best[lanes] = min(best.get(lanes, np.inf), cpu)
+                if lanes:
+                    ref = st
+                else:
+                    for name in ("f_pos", "f_dir", "f_vel", "f_omega"):
+                        if not np.array_equal(getattr(ref, name), getattr(st, name)):
+                            raise SystemExit(f"lanes changed {name}: not the same algorithm")
+        seg = n_fibres * n_seg * args.steps
+        rows.append({"n_fibres": n_fibres, "n_segments": n_seg,
+                     "lanes_segment_steps_per_s": seg / best[True],
+                     "alone_segment_steps_per_s": seg / best[False]})  # fmt: skip
+    print("flexible kernel alone, planar chains in shear, segment-steps per CPU-second")
+    print(f"{'fibres':>7} {'segs':>5} {'lanes':>11} {'one by one':>11} {'ratio':>6}")
+    for r in rows:
+        a, b = r["lanes_segment_steps_per_s"], r["alone_segment_steps_per_s"]
+        print(f"{r['n_fibres']:>7} {r['n_segments']:>5} {a:>11.3e} {b:>11.3e} {a / b:>6.2f}")
+    print("(final states bit for bit the same with and without lanes)")
+    if args.json:
+        print(json.dumps(rows))
+
+
+if __name__ == "__main__":
+    main()
