@@ -1,5 +1,8 @@
 """Fixed-size 3x3 algebra in scalar locals for the chain sweeps (numba, inlined).
 
+The entries are float64, or :data:`~fibre_core.simd.f64x4` lanes: the same source then
+computes four chains' blocks at once, each lane bit for bit its scalar result.
+
 A general 3x3 matrix is a 9-tuple in row-major order ``(m00, m01, m02, m10, ..., m22)``,
 a symmetric one the 6-tuple of its upper triangle ``(s00, s01, s02, s11, s12, s22)``,
 a vector a 3-tuple. The functions are inlined by numba into the sweeps, where LLVM
@@ -18,24 +21,39 @@ from __future__ import annotations
 
 from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
+
+from .simd import LANES, VECTOR, F64x4, f64x4, splat_value, zero_like
 
 _OPTS = dict(cache=True, inline="always", error_model="numpy")
 
 
 @intrinsic
 def fma(typingctx, a, b, c):
-    """``a * b + c`` with a single rounding (IEEE 754 fusedMultiplyAdd), float64."""
-    sig = types.float64(a, b, c)
+    """``a * b + c`` with a single rounding (IEEE 754 fusedMultiplyAdd): float64, or lane
+    by lane when an argument is :data:`~fibre_core.simd.f64x4` (the real arguments then
+    in every lane; ``llvm.fma.v4f64``)."""
+    vec = any(isinstance(t, F64x4) for t in (a, b, c))
+    if not all(isinstance(t, (F64x4, types.Float, types.Integer)) for t in (a, b, c)):
+        return None
+    sig = (f64x4 if vec else types.float64)(a, b, c)
 
     def codegen(context, builder, signature, args):
-        vals = [
-            context.cast(builder, v, t, types.float64)
-            for v, t in zip(args, signature.args, strict=True)
-        ]
         f64 = ir.DoubleType()
-        fnty = ir.FunctionType(f64, [f64, f64, f64])
-        fn = builder.module.declare_intrinsic("llvm.fma", [f64], fnty)
+        vals = []
+        for v, t in zip(args, signature.args, strict=True):
+            if not isinstance(t, F64x4):
+                v = context.cast(builder, v, t, types.float64)
+                if vec:
+                    v = splat_value(builder, v)
+            vals.append(v)
+        if vec:  # llvmlite's declare_intrinsic does not name vector overloads
+            fnty = ir.FunctionType(VECTOR, [VECTOR] * 3)
+            fn = cgutils.get_or_insert_function(builder.module, fnty, f"llvm.fma.v{LANES}f64")
+        else:
+            fnty = ir.FunctionType(f64, [f64] * 3)
+            fn = builder.module.declare_intrinsic("llvm.fma", [f64], fnty)
         return builder.call(fn, vals)
 
     return sig, codegen
@@ -152,7 +170,8 @@ def sym9(s):
 def cross9(z, sign):
     """``sign [z]x`` (the cross-product matrix) as a 9-tuple, from the 3-vector ``z``."""
     z0, z1, z2 = sign * z[0], sign * z[1], sign * z[2]
-    return (0.0, -z2, z1, z2, 0.0, -z0, -z1, z0, 0.0)
+    o = zero_like(z0)
+    return (o, -z2, z1, z2, o, -z0, -z1, z0, o)
 
 
 @njit(**_OPTS)

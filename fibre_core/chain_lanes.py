@@ -1,4 +1,4 @@
-"""Four planar flexible chains stepped side by side, one per vector lane (issue 14).
+"""Four flexible chains stepped side by side, one per vector lane (issue 14).
 
 :func:`fibre_core.chain_planar.ldl_planar` solves one chain's system cell after cell: each
 cell depends on the one before, so one chain gives the compiler nothing to vectorise.
@@ -15,6 +15,11 @@ may come within reach of a wall in the step (:func:`fibre_core.walls.surely_clea
 false) is left untouched and flagged: :func:`fibre_core.flexible.flexible_step` then
 steps it alone, with its contact, as before. The lane layout puts the lane index
 innermost: ``(n_max, k, 4)``.
+
+:func:`step_lanes_full` is the same for four free out-of-plane (3D) chains: their 6x6-block
+sweep is :func:`fibre_core.chain_ldl._ldl6` itself, compiled for lanes
+(:func:`ldl_full_lanes`: the one source written for scalars or lanes, see
+:mod:`fibre_core.simd`), so again each lane is bit for bit the one-chain result.
 """
 
 from __future__ import annotations
@@ -22,8 +27,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .chain_phases import forces_planar, update_planar
-from .simd import LANES, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
+from .chain_ldl import _ldl6
+from .chain_phases import forces, forces_planar, update, update_planar
+from .simd import LANES, load2, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
 from .walls import surely_clear
 
 _OPT = dict(cache=True, error_model="numpy")
@@ -31,12 +37,12 @@ _OPT = dict(cache=True, error_model="numpy")
 
 @njit(cache=True)
 def lanes_workspace(nmax):
-    """Lane arrays for chains of up to ``nmax`` spheres: directions ``(nmax, 2, 4)``,
-    ``av (nmax, 1, 4)``, ``bv (nmax, 2, 4)``, ``bw_z (nmax, 1, 4)``, bend angles
+    """Lane arrays of planar chains of up to ``nmax`` spheres: directions ``(nmax, 2, 4)``,
+    ``av (nmax, 4)``, ``bv (nmax, 2, 4)``, ``bw_z (nmax, 1, 4)``, bend angles
     ``(nmax + 1, 1, 4)``, bending constants ``(1, 1, 4)``, factors ``(nmax, 11, 4)`` and
     the solution ``(nmax, 3, 4)`` (``omega_z, Xs_x, Xs_y``)."""
     return (
-        np.empty((nmax, 2, LANES)), np.empty((nmax, 1, LANES)), np.empty((nmax, 2, LANES)),
+        np.empty((nmax, 2, LANES)), np.empty((nmax, LANES)), np.empty((nmax, 2, LANES)),
         np.empty((nmax, 1, LANES)), np.zeros((nmax + 1, 1, LANES)), np.empty((1, 1, LANES)),
         np.empty((nmax, 11, LANES)), np.empty((nmax, 3, LANES)),
     )  # fmt: skip
@@ -46,7 +52,7 @@ def lanes_workspace(nmax):
 def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, facl, yl):
     """:func:`fibre_core.chain_planar.ldl_planar` of four chains of ``n >= 2`` spheres at
     once, chain ``l`` in lane ``l`` of every array: directions ``zl[i, c]`` (``c`` = x, y),
-    ``avl[i, 0]``, ``bvl[i, c]``, ``bwl[i, 0]`` (z), ``bendl[j, 0]`` (the bend angles,
+    ``avl[i]``, ``bvl[i, c]``, ``bwl[i, 0]`` (z), ``bendl[j, 0]`` (the bend angles,
     ``bendl[j + 1]`` joint ``j``), the joint bending constants ``kbl[0, 0]``. The solution
     goes to ``yl[i] = (omega_z, Xs_x, Xs_y)``. Operation for operation the scalar sweep."""
     one = splat(1.0)
@@ -59,7 +65,7 @@ def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, fa
     wv = splat(w_ref)
     s = vadd(al, k)
     kx0, kx1 = vneg(load3(zl, 0, 1)), load3(zl, 0, 0)
-    a0, a1 = load3(avl, 0, 0), load3(avl, 1, 0)
+    a0, a1 = load2(avl, 0), load2(avl, 1)
     s00 = s11 = vmul(vneg(vadd(vdiv(one, a0), vdiv(one, a1))), shv)
     s01 = zero
     rx0 = vdiv(vneg(vsub(vdiv(load3(bvl, 0, 0), a0), vdiv(load3(bvl, 1, 0), a1))), hv)
@@ -94,7 +100,7 @@ def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, fa
         h00, h01, h11 = vmul(s11, inv), vmul(vneg(s01), inv), vmul(s00, inv)
         gx0, gx1 = vadd(vmul(h00, rx0), vmul(h01, rx1)), vadd(vmul(h01, rx0), vmul(h11, rx1))
         lx0, lx1 = vadd(vmul(h00, m0), vmul(h01, m1)), vadd(vmul(h01, m0), vmul(h11, m1))
-        ap = load3(avl, i + 1, 0)
+        ap = load2(avl, i + 1)
         e = vdiv(shv, ap)
         store3(facl, i, 4, gx0)
         store3(facl, i, 5, gx1)
@@ -106,7 +112,7 @@ def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, fa
         s = vsub(vsub(sn, vmul(m0, lx0)), vmul(m1, lx1))
         if i + 1 < n - 1:
             kx0, kx1 = vsub(zp0, vmul(e, lx0)), vsub(zp1, vmul(e, lx1))
-            aq = load3(avl, i + 2, 0)
+            aq = load2(avl, i + 2)
             c1 = vmul(vneg(vadd(vdiv(one, ap), vdiv(one, aq))), shv)
             ee = vmul(e, e)
             s00, s01, s11 = vsub(c1, vmul(ee, h00)), vmul(vneg(ee), h01), vsub(c1, vmul(ee, h11))
@@ -133,6 +139,21 @@ def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, fa
         store3(yl, i, 2, x1)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _velocities(m, n, nc, avl, bvl, y, sx, vnew):
+    """Sphere velocities ``vnew (n, 3)`` of the chain in lane ``m`` from its joint forces
+    ``y[:, 3:3 + nc]`` (``nc`` = 2: planar, ``vnew[:, 2] = 0``; 3), as in
+    :func:`fibre_core.flexible._chain_step`."""
+    for i in range(n):
+        ia = 1.0 / avl[i, m]
+        for c in range(nc):
+            xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
+            xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
+            vnew[i, c] = (bvl[i, c, m] + xm - xp) * ia
+        if nc == 2:
+            vnew[i, 2] = 0.0
+
+
 @njit(**_OPT)
 def step_lanes(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_r, m_dt,
                inertia, dt, a_w, w_ref, sx, walls, reach, lws, ws, defect, touch, nsub,
@@ -157,7 +178,7 @@ def step_lanes(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_
         for i in range(n):
             zl[i, 0, m] = z[f, i, 0]
             zl[i, 1, m] = z[f, i, 1]
-            avl[i, 0, m] = av[i]
+            avl[i, m] = av[i]
             bvl[i, 0, m] = bv[i, 0]
             bvl[i, 1, m] = bv[i, 1]
             bwl[i, 0, m] = bw[i, 2]
@@ -173,17 +194,81 @@ def step_lanes(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_
             y[i, 2] = yl[i, 0, m]
             y[i, 3] = yl[i, 1, m]
             y[i, 4] = yl[i, 2, m]
-        for i in range(n):
-            ia = 1.0 / avl[i, 0, m]
-            for c in range(2):
-                xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
-                xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
-                vnew[i, c] = (bvl[i, c, m] + xm - xp) * ia
-            vnew[i, 2] = 0.0
+        _velocities(m, n, 2, avl, bvl, y, sx, vnew)
         if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
             fallback[m] = True
             continue
         fallback[m] = False
         defect[f] = update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
+        touch[f] = 0
+        nsub[f] = 1
+
+
+@njit(cache=True)
+def lanes_workspace_full(nmax):
+    """Lane arrays of out-of-plane chains of up to ``nmax`` spheres: directions
+    ``(nmax, 3, 4)``, joint tangents and bend vectors ``(nmax + 1, 3, 4)``, ``av (nmax, 4)``,
+    ``bv``, ``bw (nmax, 3, 4)``, bending constants ``(1, 4)``, factors ``(nmax, 42, 4)`` and
+    the solution ``(nmax, 6, 4)`` (``omega, Xs``)."""
+    return (
+        np.empty((nmax, 3, LANES)), np.zeros((nmax + 1, 3, LANES)),
+        np.zeros((nmax + 1, 3, LANES)), np.empty((nmax, LANES)), np.empty((nmax, 3, LANES)),
+        np.empty((nmax, 3, LANES)), np.empty((1, LANES)), np.empty((nmax, 42, LANES)),
+        np.empty((nmax, 6, LANES)),
+    )  # fmt: skip
+
+
+@njit(**_OPT)
+def ldl_full_lanes(n, zl, tangl, bendl, avl, bvl, bwl, kbl, dt, a_w, w_ref, sx, h, facl, yl):
+    """:func:`fibre_core.chain_ldl.ldl_full` of four chains of ``n`` spheres at once, chain
+    ``l`` in lane ``l`` of every array (:func:`lanes_workspace_full`), the joint bending
+    constants ``kbl[0]``: :func:`~fibre_core.chain_ldl._ldl6` compiled for lanes."""
+    kbv = load2(kbl, 0)
+    kdt = kbv * dt  # as kb[f] * dt of the one-chain step
+    _ldl6(n, zl, tangl, bendl, bwl, kbv, kdt, a_w, w_ref, sx / h, h, avl, bvl, None, None,
+          facl, yl)  # fmt: skip
+
+
+@njit(**_OPT)
+def step_lanes_full(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_r,
+                    m_dt, inertia, dt, a_w, w_ref, sx, walls, reach, lws, ws, defect, touch,
+                    nsub, fallback):  # fmt: skip
+    """:func:`step_lanes` for four out-of-plane chains of ``n`` spheres solved by LDL^T
+    (``lws``: :func:`lanes_workspace_full`): forces, the four 6x6-block sweeps as one,
+    velocities and update, a chain that may reach a wall left untouched and flagged."""
+    av, bv, bw, bend, tang, _, y, vnew = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7]
+    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl = lws
+    h = 0.5 * d
+    with_walls = walls.shape[1] >= 2
+    # ---- flow -> forces of each chain, packed into the lanes
+    for m in range(LANES):
+        f = group[m]
+        forces(f, offset[f], n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
+               av, bv, bw, bend, tang)  # fmt: skip
+        kbl[0, m] = kb[f]
+        for i in range(n):
+            avl[i, m] = av[i]
+            for c in range(3):
+                zl[i, c, m] = z[f, i, c]
+                bvl[i, c, m] = bv[i, c]
+                bwl[i, c, m] = bw[i, c]
+        for j in range(n + 1):
+            for c in range(3):
+                tangl[j, c, m] = tang[j, c]
+                bendl[j, c, m] = bend[j, c]
+    # ---- constraints: the four block LDL^T sweeps in one
+    ldl_full_lanes(n, zl, tangl, bendl, avl, bvl, bwl, kbl, dt, a_w, w_ref, sx, h, facl, yl)
+    # ---- velocities and update of each chain (a chain near a wall: left to its own step)
+    for m in range(LANES):
+        f = group[m]
+        for i in range(n):
+            for c in range(6):
+                y[i, c] = yl[i, c, m]
+        _velocities(m, n, 3, avl, bvl, y, sx, vnew)
+        if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
+            fallback[m] = True
+            continue
+        fallback[m] = False
+        defect[f] = update(f, n, pos, z, vel, omega, vnew, y, h, dt, False)
         touch[f] = 0
         nsub[f] = 1

@@ -3,7 +3,10 @@
 rows of :mod:`fibre_core.chain_sweeps`) factorised without pivoting, exploiting symmetry.
 
 ``ldl_full``: an out-of-plane chain; ``ldl_tensor``: a chain with sphere coefficient
-*tensors* (pressed on a wall). The two 6x6 sweeps share :func:`_ldl6`.
+*tensors* (pressed on a wall). The two 6x6 sweeps share :func:`_ldl6`, which is written
+for float64 scalars or :data:`~fibre_core.simd.f64x4` lanes alike (its arrays read and
+written through :mod:`fibre_core.simd`'s accessors, its zeros :func:`~fibre_core.simd.zero_like`):
+:func:`fibre_core.chain_lanes.ldl_full_lanes` compiles it for four free chains at once.
 
 The system (rotation rows scaled by ``1 / w_ref``, constraint rows by ``1 / h``) is
 symmetric quasi-definite in the order ``omega_0, Xs_0, omega_1, Xs_1, ...``: the rotation
@@ -46,6 +49,7 @@ from .block3 import (
     sym_mat,
     sym_vec,
 )  # fmt: skip
+from .simd import at, get3, get9, put, row3, zero_like
 
 _OPT = dict(cache=True, inline="always", error_model="numpy")
 
@@ -67,10 +71,11 @@ def _rot_rhs(bw, bend, kb_full, w_ref, i):
     """Rotation right-hand side of sphere ``i`` (scaled by ``1 / w_ref``):
     ``(bw_i + k_b (theta n_{i+1} - theta n_i)) / w_ref``."""
     # a tuple, not a list: a list is a heap allocation in the sweep's inner loop
+    b, p, q = row3(bw, i), row3(bend, i + 1), row3(bend, i)
     return (
-        (bw[i, 0] + kb_full * (bend[i + 1, 0] - bend[i, 0])) / w_ref,
-        (bw[i, 1] + kb_full * (bend[i + 1, 1] - bend[i, 1])) / w_ref,
-        (bw[i, 2] + kb_full * (bend[i + 1, 2] - bend[i, 2])) / w_ref,
+        (b[0] + kb_full * (p[0] - q[0])) / w_ref,
+        (b[1] + kb_full * (p[1] - q[1])) / w_ref,
+        (b[2] + kb_full * (p[2] - q[2])) / w_ref,
     )
 
 
@@ -88,25 +93,6 @@ def _add_proj(s, kk, t):
 def _add6(a, b):
     """``A + B`` of two symmetric 3x3 (6-tuples)."""
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5])
-
-
-@njit(**_OPT)
-def _row3(a, i):
-    """Row ``i`` of an ``(m, 3)`` array as a 3-tuple (no array view: a view would take
-    a reference count, two atomic operations and calls, in the sweep's inner loop)."""
-    return (a[i, 0], a[i, 1], a[i, 2])
-
-
-@njit(**_OPT)
-def _put(fac, i, o, v):
-    for c in range(len(v)):
-        fac[i, o + c] = v[c]
-
-
-@njit(**_OPT)
-def _get9(fac, i, o):
-    return (fac[i, o], fac[i, o + 1], fac[i, o + 2], fac[i, o + 3], fac[i, o + 4],
-            fac[i, o + 5], fac[i, o + 6], fac[i, o + 7], fac[i, o + 8])  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
@@ -127,26 +113,29 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
     al = a_w / w_ref
     k = kdt / w_ref
     ih = 1.0 / h
+    o = zero_like(k)  # 0.0, or zeros in every lane
     ident = (al, 0.0, 0.0, al, 0.0, al)
-    zero6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    q_next = _add_proj(zero6, k, _row3(tang, 1)) if n > 1 else zero6  # k P_{i+1}, carried
+    zero6 = (o, o, o, o, o, o)
+    q_next = _add_proj(zero6, k, row3(tang, 1)) if n > 1 else zero6  # k P_{i+1}, carried
     s = _add6(ident, q_next)
     r = _rot_rhs(bw, bend, kb_full, w_ref, 0)
-    kx = cross9(_row3(z, 0), 1.0)
-    sxx = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    rx = sxe = rxe = (0.0, 0.0, 0.0)
+    kx = cross9(row3(z, 0), 1.0)
+    sxx = zero6
+    rx = sxe = rxe = (o, o, o)
     sxe = sxx
     # the free chain's sphere mobilities 1 / a_{i+1} and velocities b_{i+1} / a_{i+1},
     # carried from cell to cell (one division per sphere)
-    ia1 = 1.0 / av[1] if ainv is None and n > 1 else 0.0
-    q1 = (bv[1, 0] * ia1, bv[1, 1] * ia1, bv[1, 2] * ia1) if ainv is None and n > 1 else rx
+    ia1 = 1.0 / at(av, 1) if ainv is None and n > 1 else o
+    b1 = row3(bv, 1 if n > 1 else 0)
+    q1 = (b1[0] * ia1, b1[1] * ia1, b1[2] * ia1) if ainv is None and n > 1 else rx
     for i in range(n):
         if i < n - 1 and (i == 0 or ainv is not None):  # Xs_i pivot before elimination
             if ainv is None:
-                ia0 = 1.0 / av[0]
+                ia0 = 1.0 / at(av, 0)
                 c0 = -(ia0 + ia1) * sh
-                sxx = (c0, 0.0, 0.0, c0, 0.0, c0)
-                rx = sub3((bv[0, 0] * ia0, bv[0, 1] * ia0, bv[0, 2] * ia0), q1)
+                sxx = (c0, o, o, c0, o, c0)
+                b0 = row3(bv, 0)
+                rx = sub3((b0[0] * ia0, b0[1] * ia0, b0[2] * ia0), q1)
             else:
                 sxx = (
                     -(ainv[i, 0, 0] + ainv[i + 1, 0, 0]) * sh,
@@ -156,7 +145,7 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
                     -(ainv[i, 1, 2] + ainv[i + 1, 1, 2]) * sh,
                     -(ainv[i, 2, 2] + ainv[i + 1, 2, 2]) * sh,
                 )
-                rx = sub3(_row3(vfree, i), _row3(vfree, i + 1))
+                rx = sub3(row3(vfree, i), row3(vfree, i + 1))
             rx = (-rx[0] * ih, -rx[1] * ih, -rx[2] * ih)
             if i > 0:  # the tensor's Schur update of the elimination of Xs_{i-1}
                 sxx = sub6(sxx, sxe)
@@ -164,10 +153,10 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
         # omega_i pivot G = S^-1: multipliers G K (on Xs_i), L_ww = -k G P (on omega_{i+1})
         g = inv_sym(s)
         gw = sym_vec(g, r)
-        _put(fac, i, 0, gw)
+        put(fac, i, 0, gw)
         if i == n - 1:
             break
-        t = (tang[i + 1, 0], tang[i + 1, 1], tang[i + 1, 2])
+        t = row3(tang, i + 1)
         lwx = sym_mat(g, kx)
         gt = sym_vec(g, t)
         # -k G P = k (G t t^T - G)
@@ -175,14 +164,14 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
                k * (gt[1] * t[0] - g[1]), k * (gt[1] * t[1] - g[3]), k * (gt[1] * t[2] - g[4]),
                k * (gt[2] * t[0] - g[2]), k * (gt[2] * t[1] - g[4]),
                k * (gt[2] * t[2] - g[5]))  # fmt: skip
-        _put(fac, i, 3, lwx)
-        _put(fac, i, 12, lww)
+        put(fac, i, 3, lwx)
+        put(fac, i, 12, lww)
         sxx = sub6(sxx, matT_mat_sym(kx, lwx))
         rx = sub3(rx, matT_vec(kx, gw))
         # M = -[z_{i+1}]x - K^T L_ww, with K^T L_ww = k ((L_wx^T t) t^T - L_wx^T)
         # (K^T G t = (G K)^T t: G symmetric)
         v = matT_vec(lwx, t)
-        zn = (z[i + 1, 0], z[i + 1, 1], z[i + 1, 2])
+        zn = row3(z, i + 1)
         m = (
             -k * (v[0] * t[0] - lwx[0]), zn[2] - k * (v[0] * t[1] - lwx[3]),
             -zn[1] - k * (v[0] * t[2] - lwx[6]), -zn[2] - k * (v[1] * t[0] - lwx[1]),
@@ -194,7 +183,7 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
         # P G P = G - u t^T - t u^T, u = G t - (t.G t) t / 2
         sn = _add6(ident, q_next)
         if i + 1 < n - 1:
-            q_next = _add_proj(zero6, k, _row3(tang, i + 2))
+            q_next = _add_proj(zero6, k, row3(tang, i + 2))
             sn = _add6(sn, q_next)
         tg = t[0] * gt[0] + t[1] * gt[1] + t[2] * gt[2]
         u0, u1, u2 = gt[0] - 0.5 * tg * t[0], gt[1] - 0.5 * tg * t[1], gt[2] - 0.5 * tg * t[2]
@@ -211,21 +200,22 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
         hh = inv_sym(sxx)
         gx = sym_vec(hh, rx)
         lxw = sym_mat(hh, m)
-        _put(fac, i, 21, gx)
-        _put(fac, i, 24, lxw)
+        put(fac, i, 21, gx)
+        put(fac, i, 24, lxw)
         s = sub6(sn, matT_mat_sym(m, lxw))
         r = sub3(rn, matT_vec(m, gx))
-        kx = cross9(_row3(z, i + 1), 1.0)
+        kx = cross9(row3(z, i + 1), 1.0)
         if ainv is None:  # E = e I
             e = sh * ia1
             eh = (e * hh[0], e * hh[1], e * hh[2], e * hh[3], e * hh[4], e * hh[5])
-            _put(fac, i, 33, sym9(eh))
+            put(fac, i, 33, sym9(eh))
             if i + 1 < n - 1:
                 kx = (kx[0] - e * lxw[0], kx[1] - e * lxw[3], kx[2] - e * lxw[6],
                       kx[3] - e * lxw[1], kx[4] - e * lxw[4], kx[5] - e * lxw[7],
                       kx[6] - e * lxw[2], kx[7] - e * lxw[5], kx[8] - e * lxw[8])  # fmt: skip
-                ia2 = 1.0 / av[i + 2]
-                q2 = (bv[i + 2, 0] * ia2, bv[i + 2, 1] * ia2, bv[i + 2, 2] * ia2)
+                ia2 = 1.0 / at(av, i + 2)
+                b2 = row3(bv, i + 2)
+                q2 = (b2[0] * ia2, b2[1] * ia2, b2[2] * ia2)
                 c1 = -(ia1 + ia2) * sh
                 ee = e * e
                 sxx = (c1 - ee * hh[0], -ee * hh[1], -ee * hh[2], c1 - ee * hh[3], -ee * hh[4],
@@ -242,24 +232,22 @@ def _ldl6(n, z, tang, bend, bw, kb_full, kdt, a_w, w_ref, sh, h, av, bv, ainv, v
                   sh * ainv[j, 1, 1], sh * ainv[j, 1, 2], sh * ainv[j, 2, 0], sh * ainv[j, 2, 1],
                   sh * ainv[j, 2, 2])  # fmt: skip
             lxx = sym_mat(hh, em)
-            _put(fac, i, 33, lxx)
+            put(fac, i, 33, lxx)
             kx = sub9(kx, matT_mat(lxw, em))
             sxe = matT_mat_sym(em, lxx)
             rxe = mat_vec(em, gx)
     # back-substitution
-    w = (fac[n - 1, 0], fac[n - 1, 1], fac[n - 1, 2])
-    x = (0.0, 0.0, 0.0)
-    for c in range(3):
-        y[n - 1, c] = w[c]
-        y[n - 1, 3 + c] = 0.0
+    w = get3(fac, n - 1, 0)
+    x = (o, o, o)
+    put(y, n - 1, 0, w)
+    put(y, n - 1, 3, x)
     for i in range(n - 2, -1, -1):
-        x = sub3(sub3((fac[i, 21], fac[i, 22], fac[i, 23]), mat_vec(_get9(fac, i, 24), w)),
-                 mat_vec(_get9(fac, i, 33), x))  # fmt: skip
-        w = sub3(sub3((fac[i, 0], fac[i, 1], fac[i, 2]), mat_vec(_get9(fac, i, 3), x)),
-                 mat_vec(_get9(fac, i, 12), w))  # fmt: skip
-        for c in range(3):
-            y[i, c] = w[c]
-            y[i, 3 + c] = x[c]
+        x = sub3(sub3(get3(fac, i, 21), mat_vec(get9(fac, i, 24), w)),
+                 mat_vec(get9(fac, i, 33), x))  # fmt: skip
+        w = sub3(sub3(get3(fac, i, 0), mat_vec(get9(fac, i, 3), x)),
+                 mat_vec(get9(fac, i, 12), w))  # fmt: skip
+        put(y, i, 0, w)
+        put(y, i, 3, x)
 
 
 @njit(cache=True, error_model="numpy")

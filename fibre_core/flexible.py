@@ -6,8 +6,8 @@
     from one block-tridiagonal system per fibre (6x6 blocks, Eq. 11 with drag,
     inertia and the bending stiffness implicit), solved by block LDL^T (stiff chains:
     block Thomas); a chain in a plane in a 2D flow solves the exactly decoupled
-    in-plane 3x3-block half, free or pressed on a wall, and four such free chains of
-    equal length solve theirs side by side in vector lanes. Positions are then
+    in-plane 3x3-block half, free or pressed on a wall; four free chains of equal
+    length, planar or not, solve theirs side by side in vector lanes. Positions are then
     rebuilt from the directions about the centroid so the joints stay closed; the
     pre-correction joint defect is returned. A chain within reach of a wall whose
     segments turn by more than ``MAX_CONTACT_ROTATION`` in one step is sub-stepped
@@ -16,7 +16,7 @@
 The forces and the update of the step are in :mod:`fibre_core.chain_phases`, the block
 sweeps in :mod:`fibre_core.chain_ldl` (block LDL^T, 6x6 blocks),
 :mod:`fibre_core.chain_planar` (block LDL^T of a planar chain),
-:mod:`fibre_core.chain_lanes` (four planar chains in vector lanes) and
+:mod:`fibre_core.chain_lanes` (four chains in vector lanes) and
 :mod:`fibre_core.chain_sweeps` (block Thomas with pivoted LU: stiff chains).
 """
 
@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain_lanes import lanes_workspace, step_lanes
+from .chain_lanes import lanes_workspace, lanes_workspace_full, step_lanes, step_lanes_full
 from .chain_ldl import LDL_MAX_STIFFNESS, ldl_full, ldl_tensor, ldl_workspace
 from .chain_phases import bend_vector, forces, forces_planar, is_planar, update, update_planar
 from .chain_planar import ldl_planar, ldl_planar_tensor
@@ -207,9 +207,9 @@ def flexible_step(
     z components (every 2D field), keeps only the unknowns (omega_z, X_x, X_y): its
     6x6-block system splits exactly and the 3x3-block sweep is solved instead (the
     other half has a zero right-hand side). ``planar_ok=False`` forces the full sweep.
-    Such planar chains of equal length, solved by LDL^T, are stepped four at a time,
-    one per vector lane (:mod:`fibre_core.chain_lanes`; bit for bit the same result;
-    ``lanes=False``: one at a time).
+    Chains of equal length solved by LDL^T, planar or out of plane, are stepped four
+    at a time, one per vector lane (:mod:`fibre_core.chain_lanes`; bit for bit the same
+    result; ``lanes=False``: one at a time).
     A chain within reach of a wall takes the wall contact of :mod:`fibre_core.contact`
     in the same implicit step (full sweep with sphere coefficient tensors); if one of
     its segments turns by more than ``MAX_CONTACT_ROTATION`` in the step, the step is
@@ -246,45 +246,51 @@ def flexible_step(
         np.empty((nmax, 3)), ldl_workspace(nmax),
     )  # fmt: skip
     keep = np.empty((4, nmax, 3))
-    lws = lanes_workspace(nmax)
-    group = np.empty(LANES, dtype=np.int64)
+    lws, lws_full = lanes_workspace(nmax), lanes_workspace_full(nmax)
+    groups = np.empty((2, LANES), dtype=np.int64)  # chains waiting: planar (0), 3D (1)
+    waiting = np.zeros(2, dtype=np.int64)  # for a full group of their length
     fallback = np.zeros(LANES, dtype=np.bool_)
     c_t, c_r, m_dt, a_w, sx = _coefficients(d, mu, mass, inertia, dt)
     solo = np.empty(pos.shape[0], dtype=np.int64)  # chains stepped one at a time
     n_solo = 0
-    waiting = 0  # chains in ``group`` waiting for a full group of their length
     for f in range(pos.shape[0] + 1):
         last = f == pos.shape[0]
         if not last and offset[f] < 0:
             continue
-        lane_ok = (
-            lanes and not last and planar_ok and nseg[f] >= 2
-            and kb[f] * dt <= LDL_MAX_STIFFNESS * a_w
-            and is_planar(f, offset[f], nseg[f], z, vel, omega, u, grad)
-        )  # fmt: skip
-        if waiting and (last or (lane_ok and nseg[f] != nseg[group[0]])):
-            for m in range(waiting):  # an incomplete group: one chain at a time
-                solo[n_solo] = group[m]
-                n_solo += 1
-            waiting = 0
+        kind = -1  # one at a time
+        if lanes and not last and nseg[f] >= 2 and kb[f] * dt <= LDL_MAX_STIFFNESS * a_w:
+            planar = planar_ok and is_planar(f, offset[f], nseg[f], z, vel, omega, u, grad)
+            kind = 0 if planar else 1
+        for g in range(2):
+            if waiting[g] and (last or (kind == g and nseg[f] != nseg[groups[g, 0]])):
+                for m in range(waiting[g]):  # an incomplete group: one chain at a time
+                    solo[n_solo] = groups[g, m]
+                    n_solo += 1
+                waiting[g] = 0
         if last:
             break
-        if not lane_ok:
+        if kind < 0:
             solo[n_solo] = f
             n_solo += 1
             continue
-        group[waiting] = f
-        waiting += 1
-        if waiting < LANES:
+        groups[kind, waiting[kind]] = f
+        waiting[kind] += 1
+        if waiting[kind] < LANES:
             continue
-        step_lanes(group, nseg[f], offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_r,
-                   m_dt, inertia, dt, a_w, a_w, sx, walls, cp[1], lws, ws, defect, touch,
-                   nsub, fallback)  # fmt: skip
+        group = groups[kind]
+        if kind == 0:
+            step_lanes(group, nseg[f], offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t,
+                       c_r, m_dt, inertia, dt, a_w, a_w, sx, walls, cp[1], lws, ws, defect,
+                       touch, nsub, fallback)  # fmt: skip
+        else:
+            step_lanes_full(group, nseg[f], offset, pos, z, vel, omega, kb, u, grad, d, nu,
+                            c_t, c_r, m_dt, inertia, dt, a_w, a_w, sx, walls, cp[1],
+                            lws_full, ws, defect, touch, nsub, fallback)  # fmt: skip
         for m in range(LANES):  # a chain that may reach a wall: its own step, with contact
             if fallback[m]:
                 solo[n_solo] = group[m]
                 n_solo += 1
-        waiting = 0
+        waiting[kind] = 0
     # the other chains one at a time (the chains are independent: the order of their
     # steps changes no result), sub-stepped at a wall
     with_walls = walls.shape[1] >= 2

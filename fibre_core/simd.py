@@ -14,6 +14,14 @@ Each operation is the IEEE operation of each lane (``fadd``, ``fsub``, ``fmul``,
 reassociation), so a lane computes bit for bit what the scalar code computes with the
 same operations in the same order (``tests/test_chain_lanes.py``).
 
+The arithmetic operators ``+ - * /`` and unary ``-`` are these operations on ``f64x4``
+values, and on an ``f64x4`` with a real number (the number in every lane), so numba code
+written for float64 scalars also compiles for lanes: :mod:`fibre_core.block3` and the 6x6
+sweep of :mod:`fibre_core.chain_ldl` are one source for one chain and for four.
+:func:`zero_like` gives the zero of either kind, and :func:`row3`, :func:`at`,
+:func:`get3`, :func:`get9` and :func:`put` read and write one chain's arrays (scalars)
+or lane arrays (vectors) alike.
+
 Loads and stores take a C-contiguous float64 array whose last axis holds the four lanes
 (``(..., 4)``, the lane index innermost); the other indices are not wrapped (no negative
 indices) and not bounds-checked.
@@ -21,15 +29,18 @@ indices) and not bounds-checked.
 
 from __future__ import annotations
 
+import operator
+
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
-from numba.extending import intrinsic, models, register_model
+from numba.extending import intrinsic, models, overload, register_model
 
 #: Number of lanes.
 LANES = 4
 
-_VEC = ir.VectorType(ir.DoubleType(), LANES)
+#: The LLVM type of :data:`f64x4`.
+VECTOR = ir.VectorType(ir.DoubleType(), LANES)
 
 
 class F64x4(types.Type):
@@ -45,7 +56,7 @@ f64x4 = F64x4()
 @register_model(F64x4)
 class _F64x4Model(models.PrimitiveModel):
     def __init__(self, dmm, fe_type):
-        super().__init__(dmm, fe_type, _VEC)
+        super().__init__(dmm, fe_type, VECTOR)
 
 
 def _is_vec(*args):
@@ -86,17 +97,21 @@ def vneg(typingctx, a):
         return f64x4(a), lambda ctx, bld, sig, args: bld.fneg(args[0])
 
 
+def splat_value(builder, v):
+    """LLVM code: the float64 value ``v`` in every lane."""
+    out = ir.Constant(VECTOR, ir.Undefined)
+    for k in range(LANES):
+        out = builder.insert_element(out, v, ir.Constant(ir.IntType(32), k))
+    return out
+
+
 @intrinsic
 def splat(typingctx, x):
     """``x`` (a real number) in every lane."""
     if isinstance(x, (types.Float, types.Integer)):
 
         def codegen(context, builder, sig, args):
-            v = context.cast(builder, args[0], sig.args[0], types.float64)
-            out = ir.Constant(_VEC, ir.Undefined)
-            for lane in range(LANES):
-                out = builder.insert_element(out, v, ir.Constant(ir.IntType(32), lane))
-            return out
+            return splat_value(builder, context.cast(builder, args[0], sig.args[0], types.float64))
 
         return f64x4(x), codegen
 
@@ -119,7 +134,7 @@ def _pointer(context, builder, aryty, ary_val, index_types, index_vals):
     inds = [context.cast(builder, v, t, types.intp) for v, t in pairs]
     inds.append(context.get_constant(types.intp, 0))
     ptr = cgutils.get_item_pointer(context, builder, aryty, ary, inds, wraparound=False)
-    return builder.bitcast(ptr, _VEC.as_pointer())
+    return builder.bitcast(ptr, VECTOR.as_pointer())
 
 
 @intrinsic
@@ -175,3 +190,139 @@ def store3(typingctx, ary, i, c, v):
             return context.get_dummy_value()
 
         return types.none(ary, i, c, v), codegen
+
+
+# ---- the arithmetic operators on lanes, and on lanes with a real number
+
+
+def _real(t):
+    return isinstance(t, (types.Float, types.Integer))
+
+
+def _operator(op, fn):
+    @overload(op, inline="always")
+    def _lanes_op(a, b):
+        if _is_vec(a, b):
+            return lambda a, b: fn(a, b)
+        if _is_vec(a) and _real(b):
+            return lambda a, b: fn(a, splat(b))
+        if _real(a) and _is_vec(b):
+            return lambda a, b: fn(splat(a), b)
+
+
+for _op, _fn in (
+    (operator.add, vadd),
+    (operator.sub, vsub),
+    (operator.mul, vmul),
+    (operator.truediv, vdiv),
+):
+    _operator(_op, _fn)
+
+
+@overload(operator.neg, inline="always")
+def _lanes_neg(a):
+    if _is_vec(a):
+        return lambda a: vneg(a)
+
+
+# ---- code for one chain or four: zeros and array access of either kind
+
+
+def zero_like(x):
+    """``0.0`` of the kind of ``x``: a float64, or ``f64x4`` zeros (numba only)."""
+    raise NotImplementedError("zero_like is for numba code")
+
+
+@overload(zero_like, inline="always")
+def _zero_like(x):
+    if _is_vec(x):
+        return lambda x: splat(0.0)
+    if _real(x):
+        return lambda x: 0.0
+
+
+def row3(a, i):
+    """Row ``i`` of ``a`` as a 3-tuple: ``a[i, 0:3]`` of an ``(m, k)`` array (floats) or
+    ``a[i, 0:3, :]`` of an ``(m, k, 4)`` lane array (``f64x4``). No array view: a view
+    takes a reference count, two atomic operations and calls, in a sweep's inner loop."""
+    raise NotImplementedError("row3 is for numba code")
+
+
+@overload(row3, inline="always")
+def _row3(a, i):
+    if isinstance(a, types.Array) and a.ndim == 2:
+        return lambda a, i: (a[i, 0], a[i, 1], a[i, 2])
+    if _lane_array(a, 3):
+        return lambda a, i: (load3(a, i, 0), load3(a, i, 1), load3(a, i, 2))
+
+
+def at(a, i):
+    """``a[i]`` of an ``(m,)`` array (a float) or ``a[i, :]`` of an ``(m, 4)`` lane array."""
+    raise NotImplementedError("at is for numba code")
+
+
+@overload(at, inline="always")
+def _at(a, i):
+    if isinstance(a, types.Array) and a.ndim == 1:
+        return lambda a, i: a[i]
+    if _lane_array(a, 2):
+        return lambda a, i: load2(a, i)
+
+
+def get3(a, i, o):
+    """``a[i, o:o + 3]`` as a 3-tuple: of an ``(m, w)`` array or an ``(m, w, 4)`` lane array."""
+    raise NotImplementedError("get3 is for numba code")
+
+
+@overload(get3, inline="always")
+def _get3(a, i, o):
+    if isinstance(a, types.Array) and a.ndim == 2:
+        return lambda a, i, o: (a[i, o], a[i, o + 1], a[i, o + 2])
+    if _lane_array(a, 3):
+        return lambda a, i, o: (load3(a, i, o), load3(a, i, o + 1), load3(a, i, o + 2))
+
+
+def get9(a, i, o):
+    """``a[i, o:o + 9]`` as a 9-tuple (a 3x3 block, row-major), as :func:`get3`."""
+    raise NotImplementedError("get9 is for numba code")
+
+
+@overload(get9, inline="always")
+def _get9(a, i, o):
+    if isinstance(a, types.Array) and a.ndim == 2:
+        return lambda a, i, o: (
+            a[i, o], a[i, o + 1], a[i, o + 2], a[i, o + 3], a[i, o + 4], a[i, o + 5],
+            a[i, o + 6], a[i, o + 7], a[i, o + 8],
+        )  # fmt: skip
+    if _lane_array(a, 3):
+        return lambda a, i, o: (
+            load3(a, i, o), load3(a, i, o + 1), load3(a, i, o + 2), load3(a, i, o + 3),
+            load3(a, i, o + 4), load3(a, i, o + 5), load3(a, i, o + 6), load3(a, i, o + 7),
+            load3(a, i, o + 8),
+        )  # fmt: skip
+
+
+def put(a, i, o, v):
+    """``a[i, o:o + len(v)] = v``: a tuple of floats into an ``(m, w)`` array, or of
+    ``f64x4`` into an ``(m, w, 4)`` lane array."""
+    raise NotImplementedError("put is for numba code")
+
+
+@overload(put, inline="always")
+def _put(a, i, o, v):
+    if not isinstance(v, types.UniTuple):
+        return None
+    if isinstance(a, types.Array) and a.ndim == 2 and _real(v.dtype):
+
+        def put_scalars(a, i, o, v):
+            for c in range(len(v)):
+                a[i, o + c] = v[c]
+
+        return put_scalars
+    if _lane_array(a, 3) and _is_vec(v.dtype):
+
+        def put_lanes(a, i, o, v):
+            for c in range(len(v)):
+                store3(a, i, o + c, v[c])
+
+        return put_lanes

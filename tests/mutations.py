@@ -89,6 +89,12 @@ _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain
 _STEP_MODULES = {"rigid": "fibre_core/kernels.py", "flexible": "fibre_core/flexible.py"}
 #: The block sweeps of the flexible chain: pivoted LU (stiff chains) and LDL^T.
 _SWEEPS = ("fibre_core/chain_sweeps.py", "fibre_core/chain_ldl.py", "fibre_core/chain_planar.py")
+#: The 6x6-block LDL^T sweep, one source for one chain and for four in vector lanes: its
+#: bending torque ``k_b (p - q)`` with ``p, q = bend[i + 1], bend[i]`` flipped.
+_LDL6 = "fibre_core/chain_ldl.py"
+_LDL6_BEND_SIGN = Edit(
+    _LDL6, r"row3\(bend, i \+ 1\), row3\(bend, i\)", "row3(bend, i), row3(bend, i + 1)"
+)
 #: ``k_b (bend[i + 1] - bend[i])`` in the one-chain sweeps (the bending torque of sphere i).
 _BEND_DIFFERENCE = r"(\bkb\w*(?:\[f\])?)\s*\*\s*\(\s*bend\[i \+ 1, (\w+)\]\s*-\s*bend\[i, \2\]\s*\)"
 
@@ -151,7 +157,9 @@ MUTATIONS: tuple[Mutation, ...] = (
             *(
                 Edit(path, _BEND_DIFFERENCE, r"\1 * (bend[i, \2] - bend[i + 1, \2])")
                 for path in _SWEEPS
+                if path != _LDL6
             ),
+            _LDL6_BEND_SIGN,
             Edit(
                 "fibre_core/chain_lanes.py",
                 r"vsub\(load3\(bendl, i \+ 1, 0\), load3\(bendl, i, 0\)\)",
@@ -164,13 +172,13 @@ MUTATIONS: tuple[Mutation, ...] = (
         "flexible kernel: the bending torque flipped in the 6x6 sweeps only (out of plane, and"
         " their wall contact; the rotation rows shared by the free and wall-contact sweeps, LU"
         " and LDL^T)",
-        tuple(
+        (
             Edit(
-                path,
+                _SWEEPS[0],
                 r"(\bkb_full)\s*\*\s*\(\s*bend\[i \+ 1, (c|\d)\]\s*-\s*bend\[i, \2\]\s*\)",
                 r"\1 * (bend[i, \2] - bend[i + 1, \2])",
-            )
-            for path in _SWEEPS[:2]
+            ),
+            _LDL6_BEND_SIGN,
         ),
     ),
     Mutation(
@@ -220,8 +228,46 @@ MUTATIONS: tuple[Mutation, ...] = (
         (
             Edit(
                 "fibre_core/chain_lanes.py",
+                r"(_velocities\(m, n, 2, [^\n]*\n\s*)"
                 r"if with_walls and not surely_clear\(walls, pos, f, n, vnew, dt, reach \+ d\):",
-                "if False:",
+                r"\1if False:",
+            ),
+        ),
+    ),
+    Mutation(
+        "lanes-full-skip-wall-contact",
+        "out-of-plane chains stepped in vector lanes: a chain within reach of a wall is"
+        " stepped freely in its lane instead of taking its own step with the contact",
+        (
+            Edit(
+                "fibre_core/chain_lanes.py",
+                r"(_velocities\(m, n, 3, [^\n]*\n\s*)"
+                r"if with_walls and not surely_clear\(walls, pos, f, n, vnew, dt, reach \+ d\):",
+                r"\1if False:",
+            ),
+        ),
+    ),
+    Mutation(
+        "lanes-full-tangent-shift",
+        "out-of-plane chains stepped in vector lanes: each joint's tangent packed one joint"
+        " off (the lane sweep's bending projections on the neighbouring joint's tangent)",
+        (
+            Edit(
+                "fibre_core/chain_lanes.py",
+                r"tangl\[j, c, m\] = tang\[j, c\]",
+                "tangl[j, c, m] = tang[max(j - 1, 0), c]",
+            ),
+        ),
+    ),
+    Mutation(
+        "lane-operator-order",
+        "the arithmetic operators on vector lanes: a lane minus (or over) a real number"
+        " computed as the number minus (over) the lane",
+        (
+            Edit(
+                "fibre_core/simd.py",
+                r"return lambda a, b: fn\(a, splat\(b\)\)",
+                "return lambda a, b: fn(splat(b), a)",
             ),
         ),
     ),

@@ -1,5 +1,6 @@
-"""Planar flexible chains stepped four at a time in vector lanes (issue 14): the lane
-operations, the lane sweep and the whole step equal the one-chain code bit for bit."""
+"""Flexible chains stepped four at a time in vector lanes (issue 14): the lane operations
+and operators, the planar and the 6x6-block lane sweeps and the whole step equal the
+one-chain code bit for bit."""
 
 from __future__ import annotations
 
@@ -8,14 +9,32 @@ import pytest
 from numba import njit
 
 from fibre_core import FibreProperties, release
-from fibre_core.chain_lanes import lanes_workspace, ldl_planar_lanes
-from fibre_core.chain_ldl import ldl_workspace
+from fibre_core.block3 import fma
+from fibre_core.chain_lanes import (
+    lanes_workspace,
+    lanes_workspace_full,
+    ldl_full_lanes,
+    ldl_planar_lanes,
+)
+from fibre_core.chain_ldl import ldl_full, ldl_workspace
 from fibre_core.chain_planar import ldl_planar
 from fibre_core.contact import ContactModel
 from fibre_core.flexible import flexible_step
 from fibre_core.flows import LinearFlow
 from fibre_core.kernels import gather_points
-from fibre_core.simd import LANES, lane, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
+from fibre_core.simd import (
+    LANES,
+    lane,
+    load3,
+    splat,
+    store3,
+    vadd,
+    vdiv,
+    vmul,
+    vneg,
+    vsub,
+    zero_like,
+)
 from fibre_core.walls import Walls
 
 
@@ -53,6 +72,43 @@ def test_lane_operations_are_the_scalar_ones():
     assert np.array_equal(out[:, 6, 0], a[:, 0, 2], equal_nan=True)
 
 
+@njit(cache=True, error_model="numpy")  # as the kernels: IEEE results, no exceptions
+def _operators(a, b, c, r, out, ref):
+    """The operators and ``fma`` on lanes, lanes with the real ``r`` either side, into
+    ``out (m, 12, 4)``; the same scalar expressions lane by lane into ``ref``."""
+    for i in range(a.shape[0]):
+        x, y, w = load3(a, i, 0), load3(b, i, 0), load3(c, i, 0)
+        vals = (x + y, x - y, x * y, x / y, -x, x - r, r - x, x / r, r / x, fma(x, y, w),
+                fma(r, x, w), fma(x, y, r) + zero_like(x))  # fmt: skip
+        for k in range(12):
+            store3(out, i, k, vals[k])
+        for m in range(LANES):
+            p, q, t = a[i, 0, m], b[i, 0, m], c[i, 0, m]
+            want = (p + q, p - q, p * q, p / q, -p, p - r, r - p, p / r, r / p, fma(p, q, t),
+                    fma(r, p, t), fma(p, q, r) + zero_like(p))  # fmt: skip
+            for k in range(12):
+                ref[i, k, m] = want[k]
+
+
+def test_lane_operators_and_fma_are_the_scalar_ones():
+    # the operators the generic 6x6 sweep is written with, on lanes and on lanes mixed with
+    # a real number (either side: a - r is not r - a), and the fused multiply-add
+    rng = np.random.default_rng(4)
+    a, b, c = (rng.standard_normal((32, 1, LANES)) * 10.0 ** rng.integers(-5, 5, (32, 1, LANES))
+               for _ in range(3))  # fmt: skip
+    a[0, 0, :2] = 0.0, -0.0
+    out, ref = np.zeros((32, 12, LANES)), np.zeros((32, 12, LANES))
+    with np.errstate(all="ignore"):
+        _operators(a, b, c, 0.37, out, ref)
+    assert np.array_equal(out, ref, equal_nan=True)
+    assert np.array_equal(np.signbit(out), np.signbit(ref))
+    with np.errstate(divide="ignore"):
+        assert np.array_equal(out[:, 6], 0.37 - a[:, 0])
+        assert np.array_equal(out[:, 8], 0.37 / a[:, 0])
+    # a single rounding: fma(x, y, -x * y) is the rounding error of x * y, not zero
+    assert np.abs(out[:, 9] - (a * b + c)[:, 0]).max() <= 1e-15 * np.abs(a * b + c).max()
+
+
 def _chain_inputs(rng, n):
     """Inputs of one planar chain's sweep (the shapes of ``flexible._chain_step``)."""
     ang = rng.uniform(0, np.pi) + np.cumsum(0.01 * rng.standard_normal(n))
@@ -83,7 +139,7 @@ def test_the_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
         z, bend, av, bv, bw = _chain_inputs(rng, n)
         ldl_planar(n, z, tang, bend, av, bv, bw, kb[m], kb[m] * dt, a_w, a_w, sx, h,
                    ldl_workspace(n), want[m])  # fmt: skip
-        zl[:, :, m], avl[:, 0, m], bvl[:, :, m] = z[:, :2], av, bv[:, :2]
+        zl[:, :, m], avl[:, m], bvl[:, :, m] = z[:, :2], av, bv[:, :2]
         bwl[:, 0, m], bendl[:, 0, m], kbl[0, 0, m] = bw[:, 2], bend[:, 2], kb[m]
     ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, a_w, sx, h, facl, yl)
     assert np.abs(want[:, :, 2]).max() > 0 and np.abs(want[:, : n - 1, 3:5]).max() > 0
@@ -91,15 +147,52 @@ def test_the_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
         assert np.array_equal(yl[:, :, m], want[m, :, 2:5]), m
 
 
+def _chain_inputs_3d(rng, n):
+    """Inputs of one out-of-plane chain's 6x6-block sweep."""
+    z = np.array([0.3, 0.5, 0.81]) + 0.2 * rng.standard_normal((n, 3))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    tang = np.zeros((n + 1, 3))
+    tang[1:n] = z[:-1] + z[1:]
+    tang[1:n] /= np.linalg.norm(tang[1:n], axis=1, keepdims=True)
+    bend = np.zeros((n + 1, 3))
+    bend[1:n] = 0.01 * rng.standard_normal((n - 1, 3))
+    av = 1e-6 * (1.0 + rng.random(n))
+    bv, bw = 1e-9 * rng.standard_normal((n, 3)), 1e-19 * rng.standard_normal((n, 3))
+    return z, tang, bend, av, bv, bw
+
+
+@pytest.mark.parametrize("n", [2, 3, 17, 40])
+def test_the_full_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
+    # chain_ldl._ldl6 compiled for lanes (the one source: simd's operators, block3's fma)
+    rng = np.random.default_rng(10 + n)
+    d, dt, a_w = 25e-6, 1e-5, 1e-16
+    h = 0.5 * d
+    sx = a_w / h
+    kb = np.array([1e-12, 2.6e-14 / d, 3e-13, 7e-14])  # a different bending per lane
+    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl = lanes_workspace_full(n)
+    want = np.zeros((LANES, n, 6))
+    for m in range(LANES):
+        z, tang, bend, av, bv, bw = _chain_inputs_3d(rng, n)
+        ldl_full(n, z, tang, bend, av, bv, bw, kb[m], kb[m] * dt, a_w, a_w, sx, h,
+                 ldl_workspace(n), want[m])  # fmt: skip
+        zl[:, :, m], tangl[:, :, m], bendl[:, :, m] = z, tang, bend
+        avl[:, m], bvl[:, :, m], bwl[:, :, m], kbl[0, m] = av, bv, bw, kb[m]
+    ldl_full_lanes(n, zl, tangl, bendl, avl, bvl, bwl, kbl, dt, a_w, a_w, sx, h, facl, yl)
+    assert np.abs(want[:, :, :3]).max() > 0 and np.abs(want[:, : n - 1, 3:]).max() > 0
+    for m in range(LANES):
+        assert np.array_equal(yl[:n, :, m], want[m]), m
+
+
 H = 0.02
 WALLS = Walls.from_heights((-1.0, 1.0), (H, H))
 
 
 def _population():
-    """Chains that take every path of ``flexible_step``: four groups of four planar
-    chains of 40 spheres (one group near the lower wall, where the contact takes over),
-    an incomplete group, chains of another length between them, an out-of-plane chain,
-    a stiff one (pivoted LU) and an inactive one."""
+    """Chains that take every path of ``flexible_step``: three groups of four planar
+    chains of 40 spheres (two with chains near the lower wall, where the contact takes
+    over), two groups of four out-of-plane chains (one with a chain near the wall), an
+    incomplete group (two shorter chains) between them, a stiff chain (pivoted LU) and an
+    inactive one."""
     props = FibreProperties()
     rng = np.random.default_rng(7)
     n_f = 24
@@ -112,8 +205,9 @@ def _population():
     centres = np.zeros((n_f, 3))
     centres[:, 1] = y
     st = release(props, centres, rng.uniform(0, np.pi, n_f), lengths, ei)
-    st.f_dir[15, :, 2] = 0.05  # out of plane
-    st.f_dir[15] /= np.linalg.norm(st.f_dir[15], axis=1, keepdims=True)
+    out_of_plane = [5, 15, 16, 17, 18, 19, 21, 22]
+    st.f_dir[out_of_plane, :, 2] = np.linspace(0.05, 0.4, 8)[:, None]
+    st.f_dir[out_of_plane] /= np.linalg.norm(st.f_dir[out_of_plane], axis=2, keepdims=True)
     return st
 
 
@@ -153,7 +247,7 @@ def test_the_step_in_lanes_is_the_step_one_chain_at_a_time():
         assert np.array_equal(out_a[name], out_b[name]), name
     # the population took the paths it was built for
     assert touched[4:8].sum() >= 2 and not touched[8:].any()
-    assert np.abs(a.f_dir[15, :, 2]).max() > 0.01
+    assert np.abs(a.f_dir[[5, 15, 16, 17, 18, 19, 21, 22], :, 2]).max(axis=1).min() > 1e-3
     assert np.array_equal(a.f_pos[20], _population().f_pos[20])  # inactive: not moved
     moved = np.abs(a.f_pos - _population().f_pos).max(axis=(1, 2))
     assert (np.delete(moved, 20) > 1e-5).all()
