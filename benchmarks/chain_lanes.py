@@ -1,10 +1,11 @@
 """The flexible kernel with and without vector lanes: like with like, on one core.
 
-``fibre_core.flexible.flexible_step`` steps four free planar chains of equal length at a
-time in vector lanes (``fibre_core.chain_lanes``); ``lanes=False`` steps every chain
-alone. Both give the same numbers bit for bit (asserted here on the final state), so this
-times one algorithm with the same outputs, only the lanes differing. Planar chains (E I =
-2.6e-14 N m^2, d = 25 um) in simple shear, the kernel alone (the flow is evaluated
+``fibre_core.flexible.flexible_step`` steps four free chains of equal length at a time
+in vector lanes (``fibre_core.chain_lanes``), planar or out of plane (3D); ``lanes=False``
+steps every chain alone. Both give the same numbers bit for bit (asserted here on the
+final state), so this times one algorithm with the same outputs, only the lanes
+differing. Planar chains, and 3D chains released over the half sphere of directions (E I
+= 2.6e-14 N m^2, d = 25 um), in simple shear, the kernel alone (the flow is evaluated
 outside the timed call), CPU seconds (``time.process_time``), the best of ``--repeat``
 runs of ``--steps`` steps after a warm-up (numba's cache: warm).
 
@@ -26,16 +27,18 @@ from fibre_core import FibreProperties, release, simple_shear  # noqa: E402
 from fibre_core.contact import NO_CONTACT  # noqa: E402
 from fibre_core.flexible import flexible_step  # noqa: E402
 from fibre_core.kernels import gather_points  # noqa: E402
+from fibre_core.orientation3d import half_sphere_design  # noqa: E402
 from fibre_core.walls import NO_WALLS  # noqa: E402
 
 
-def run(lanes: bool, steps: int, n_fibres: int, n_seg: int) -> tuple[object, float]:
+def run(lanes: bool, steps: int, n_fibres: int, n_seg: int, three_d: bool = False):
     """``steps`` steps of 1e-5 s; returns the state and the kernel's CPU time (s)."""
     props = FibreProperties()
     rng = np.random.default_rng(0)
     centres = np.zeros((n_fibres, 3))
     centres[:, 1] = rng.uniform(-1e-3, 1e-3, n_fibres)
-    st = release(props, centres, rng.uniform(0, np.pi, n_fibres), n_seg * props.diameter, 2.6e-14)
+    ang = half_sphere_design(n_fibres) if three_d else rng.uniform(0, np.pi, n_fibres)
+    st = release(props, centres, ang, n_seg * props.diameter, 2.6e-14)
     flow = simple_shear(100.0)
     p = st.props
     fid = st.flexible_ids
@@ -63,14 +66,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    run(True, 2, 8, 10)  # compile / load the cache
-    run(False, 2, 8, 10)
+    for three_d in (False, True):  # compile / load the cache
+        run(True, 2, 8, 10, three_d)
+        run(False, 2, 8, 10, three_d)
     rows = []
-    for n_fibres, n_seg in ((198, 10), (198, 40), (198, 160), (800, 40)):
+    cases = ((198, 10, False), (198, 40, False), (198, 160, False), (800, 40, False),
+             (198, 10, True), (198, 40, True))  # fmt: skip
+    for n_fibres, n_seg, three_d in cases:
         best = {}
         for _ in range(args.repeat):
             for lanes in (True, False):
-                st, cpu = run(lanes, args.steps, n_fibres, n_seg)
+                st, cpu = run(lanes, args.steps, n_fibres, n_seg, three_d)
                 best[lanes] = min(best.get(lanes, np.inf), cpu)
                 if lanes:
                     ref = st
@@ -79,14 +85,16 @@ def main() -> None:
                         if not np.array_equal(getattr(ref, name), getattr(st, name)):
                             raise SystemExit(f"lanes changed {name}: not the same algorithm")
         seg = n_fibres * n_seg * args.steps
-        rows.append({"n_fibres": n_fibres, "n_segments": n_seg,
+        rows.append({"chains": "3D" if three_d else "planar",
+                     "n_fibres": n_fibres, "n_segments": n_seg,
                      "lanes_segment_steps_per_s": seg / best[True],
                      "alone_segment_steps_per_s": seg / best[False]})  # fmt: skip
-    print("flexible kernel alone, planar chains in shear, segment-steps per CPU-second")
-    print(f"{'fibres':>7} {'segs':>5} {'lanes':>11} {'one by one':>11} {'ratio':>6}")
+    print("flexible kernel alone, chains in shear, segment-steps per CPU-second")
+    print(f"{'chains':>7} {'fibres':>7} {'segs':>5} {'lanes':>11} {'one by one':>11} {'ratio':>6}")
     for r in rows:
         a, b = r["lanes_segment_steps_per_s"], r["alone_segment_steps_per_s"]
-        print(f"{r['n_fibres']:>7} {r['n_segments']:>5} {a:>11.3e} {b:>11.3e} {a / b:>6.2f}")
+        print(f"{r['chains']:>7} {r['n_fibres']:>7} {r['n_segments']:>5} {a:>11.3e} {b:>11.3e}"
+              f" {a / b:>6.2f}")  # fmt: skip
     print("(final states bit for bit the same with and without lanes)")
     if args.json:
         print(json.dumps(rows))

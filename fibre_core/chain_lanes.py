@@ -28,7 +28,15 @@ import numpy as np
 from numba import njit
 
 from .chain_ldl import _ldl6
-from .chain_phases import forces, forces_planar, update, update_planar
+from .lane_phases import (
+    forces_lanes,
+    forces_planar_lanes,
+    scatter_update,
+    scatter_update_planar,
+    update_lanes,
+    update_planar_lanes,
+    velocities_lanes,
+)
 from .simd import LANES, load2, load3, splat, store3, vadd, vdiv, vmul, vneg, vsub
 from .walls import surely_clear
 
@@ -40,11 +48,15 @@ def lanes_workspace(nmax):
     """Lane arrays of planar chains of up to ``nmax`` spheres: directions ``(nmax, 2, 4)``,
     ``av (nmax, 4)``, ``bv (nmax, 2, 4)``, ``bw_z (nmax, 1, 4)``, bend angles
     ``(nmax + 1, 1, 4)``, bending constants ``(1, 1, 4)``, factors ``(nmax, 11, 4)`` and
-    the solution ``(nmax, 3, 4)`` (``omega_z, Xs_x, Xs_y``)."""
+    the solution ``(nmax, 3, 4)`` (``omega_z, Xs_x, Xs_y``); the update's in-plane
+    positions, directions and velocities ``(nmax, 2, 4)``, joint defects ``(4,)`` and the
+    chains' flow rows ``(4,)``."""
     return (
         np.empty((nmax, 2, LANES)), np.empty((nmax, LANES)), np.empty((nmax, 2, LANES)),
         np.empty((nmax, 1, LANES)), np.zeros((nmax + 1, 1, LANES)), np.empty((1, 1, LANES)),
-        np.empty((nmax, 11, LANES)), np.empty((nmax, 3, LANES)),
+        np.empty((nmax, 11, LANES)), np.empty((nmax, 3, LANES)), np.empty((nmax, 2, LANES)),
+        np.empty((nmax, 2, LANES)), np.empty((nmax, 2, LANES)), np.empty(LANES),
+        np.empty(LANES, dtype=np.int64),
     )  # fmt: skip
 
 
@@ -140,18 +152,34 @@ def ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, fa
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _velocities(m, n, nc, avl, bvl, y, sx, vnew):
-    """Sphere velocities ``vnew (n, 3)`` of the chain in lane ``m`` from its joint forces
-    ``y[:, 3:3 + nc]`` (``nc`` = 2: planar, ``vnew[:, 2] = 0``; 3), as in
-    :func:`fibre_core.flexible._chain_step`."""
-    for i in range(n):
-        ia = 1.0 / avl[i, m]
-        for c in range(nc):
-            xm = sx * y[i - 1, 3 + c] if i > 0 else 0.0
-            xp = sx * y[i, 3 + c] if i < n - 1 else 0.0
-            vnew[i, c] = (bvl[i, c, m] + xm - xp) * ia
-        if nc == 2:
-            vnew[i, 2] = 0.0
+def _flag_near_walls(group, n, nc, vnewl, walls, pos, dt, reach, vnew, fallback):
+    """``fallback[m]``: chain ``group[m]`` may come within ``reach`` of a wall in the step
+    (:func:`fibre_core.walls.surely_clear` false; its velocities ``vnewl[:, :nc]``, the
+    others zero): it is left to its own step, with the contact."""
+    for m in range(LANES):
+        fallback[m] = False
+        if walls.shape[1] >= 2:
+            for i in range(n):
+                for c in range(3):
+                    vnew[i, c] = vnewl[i, c, m] if c < nc else 0.0
+            fallback[m] = not surely_clear(walls, pos, group[m], n, vnew, dt, reach)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _keep(group, n, planar, pos, z, vel, omega, posl, znl, vnewl, yl, worst, fallback, defect,
+          touch, nsub):  # fmt: skip
+    """The chains not left to their own step take their lanes' update, with ``defect``,
+    ``touch = 0``, ``nsub = 1`` as from :func:`fibre_core.flexible.flexible_step`."""
+    for m in range(LANES):
+        if not fallback[m]:
+            f = group[m]
+            if planar:
+                scatter_update_planar(f, m, n, pos, z, vel, omega, posl, znl, vnewl, yl)
+            else:
+                scatter_update(f, m, n, pos, z, vel, omega, posl, znl, vnewl, yl)
+            defect[f] = worst[m]
+            touch[f] = 0
+            nsub[f] = 1
 
 
 @njit(**_OPT)
@@ -159,62 +187,44 @@ def step_lanes(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_t, c_
                inertia, dt, a_w, w_ref, sx, walls, reach, lws, ws, defect, touch, nsub,
                fallback):  # fmt: skip
     """The free planar step of the four chains ``group (4,)`` of ``n`` spheres (each
-    planar, :func:`~fibre_core.chain_phases.is_planar`, and solved by LDL^T): forces,
-    the four sweeps as one, velocities and update. ``lws``: :func:`lanes_workspace`;
-    ``ws``: the scratch of :func:`fibre_core.flexible._chain_step`. A chain that may
-    come within reach of a wall is not stepped: ``fallback[l]`` is set (else cleared)
-    and its state left as it was. Stepped chains get ``defect``, ``touch = 0``,
-    ``nsub = 1`` as from :func:`fibre_core.flexible.flexible_step`."""
-    av, bv, bw, bend, tang, _, y, vnew = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7]
-    zl, avl, bvl, bwl, bendl, kbl, facl, yl = lws
+    planar, :func:`~fibre_core.chain_phases.is_planar`, and solved by LDL^T), every
+    phase in lanes (:mod:`fibre_core.lane_phases`): forces, the four sweeps as one,
+    velocities and update. ``lws``: :func:`lanes_workspace`; ``ws``: the scratch of
+    :func:`fibre_core.flexible._chain_step`. A chain that may come within reach of a wall
+    is not stepped: ``fallback[l]`` is set (else cleared) and its state left as it was.
+    Stepped chains get ``defect``, ``touch = 0``, ``nsub = 1`` as from
+    :func:`fibre_core.flexible.flexible_step`."""
+    vnew = ws[7]
+    zl, avl, bvl, bwl, bendl, kbl, facl, yl, posl, znl, vnewl, worst, rows = lws
     h = 0.5 * d
-    with_walls = walls.shape[1] >= 2
-    # ---- flow -> forces of each chain, packed into the lanes
     for m in range(LANES):
-        f = group[m]
-        forces_planar(f, offset[f], n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt,
-                      inertia, dt, av, bv, bw, bend, tang)  # fmt: skip
-        kbl[0, 0, m] = kb[f]
-        for i in range(n):
-            zl[i, 0, m] = z[f, i, 0]
-            zl[i, 1, m] = z[f, i, 1]
-            avl[i, m] = av[i]
-            bvl[i, 0, m] = bv[i, 0]
-            bvl[i, 1, m] = bv[i, 1]
-            bwl[i, 0, m] = bw[i, 2]
-        for j in range(n + 1):
-            bendl[j, 0, m] = bend[j, 2]
-    # ---- constraints: the four block LDL^T sweeps in one
+        rows[m] = offset[group[m]]
+        kbl[0, 0, m] = kb[group[m]]
+    # ---- flow -> forces, constraints (the four block LDL^T sweeps in one) -> velocities
+    forces_planar_lanes(group, rows, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt,
+                        inertia, dt, zl, avl, bvl, bwl, bendl)  # fmt: skip
     ldl_planar_lanes(n, zl, avl, bvl, bwl, bendl, kbl, dt, a_w, w_ref, sx, h, facl, yl)
-    # ---- velocities and update of each chain (a chain near a wall: left to its own step)
-    for m in range(LANES):
-        f = group[m]
-        for i in range(n):
-            y[i, 0] = y[i, 1] = y[i, 5] = 0.0
-            y[i, 2] = yl[i, 0, m]
-            y[i, 3] = yl[i, 1, m]
-            y[i, 4] = yl[i, 2, m]
-        _velocities(m, n, 2, avl, bvl, y, sx, vnew)
-        if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
-            fallback[m] = True
-            continue
-        fallback[m] = False
-        defect[f] = update_planar(f, n, pos, z, vel, omega, vnew, y, h, dt)
-        touch[f] = 0
-        nsub[f] = 1
+    velocities_lanes(n, 2, 1, avl, bvl, yl, sx, vnewl)
+    _flag_near_walls(group, n, 2, vnewl, walls, pos, dt, reach + d, vnew, fallback)
+    # ---- update of the others
+    update_planar_lanes(group, n, pos, omega, zl, vnewl, yl, h, dt, posl, znl, worst)
+    _keep(group, n, True, pos, z, vel, omega, posl, znl, vnewl, yl, worst, fallback, defect,
+          touch, nsub)  # fmt: skip
 
 
 @njit(cache=True)
 def lanes_workspace_full(nmax):
     """Lane arrays of out-of-plane chains of up to ``nmax`` spheres: directions
     ``(nmax, 3, 4)``, joint tangents and bend vectors ``(nmax + 1, 3, 4)``, ``av (nmax, 4)``,
-    ``bv``, ``bw (nmax, 3, 4)``, bending constants ``(1, 4)``, factors ``(nmax, 42, 4)`` and
-    the solution ``(nmax, 6, 4)`` (``omega, Xs``)."""
+    ``bv``, ``bw (nmax, 3, 4)``, bending constants ``(1, 4)``, factors ``(nmax, 42, 4)``,
+    the solution ``(nmax, 6, 4)`` (``omega, Xs``); the update's positions, directions and
+    velocities ``(nmax, 3, 4)``, joint defects ``(4,)`` and the chains' flow rows ``(4,)``."""
     return (
         np.empty((nmax, 3, LANES)), np.zeros((nmax + 1, 3, LANES)),
         np.zeros((nmax + 1, 3, LANES)), np.empty((nmax, LANES)), np.empty((nmax, 3, LANES)),
         np.empty((nmax, 3, LANES)), np.empty((1, LANES)), np.empty((nmax, 42, LANES)),
-        np.empty((nmax, 6, LANES)),
+        np.empty((nmax, 6, LANES)), np.empty((nmax, 3, LANES)), np.empty((nmax, 3, LANES)),
+        np.empty((nmax, 3, LANES)), np.empty(LANES), np.empty(LANES, dtype=np.int64),
     )  # fmt: skip
 
 
@@ -234,41 +244,22 @@ def step_lanes_full(group, n, offset, pos, z, vel, omega, kb, u, grad, d, nu, c_
                     m_dt, inertia, dt, a_w, w_ref, sx, walls, reach, lws, ws, defect, touch,
                     nsub, fallback):  # fmt: skip
     """:func:`step_lanes` for four out-of-plane chains of ``n`` spheres solved by LDL^T
-    (``lws``: :func:`lanes_workspace_full`): forces, the four 6x6-block sweeps as one,
-    velocities and update, a chain that may reach a wall left untouched and flagged."""
-    av, bv, bw, bend, tang, _, y, vnew = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7]
-    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl = lws
+    (``lws``: :func:`lanes_workspace_full`), every phase in lanes
+    (:mod:`fibre_core.lane_phases`): forces, the four 6x6-block sweeps as one,
+    velocities and update; a chain that may reach a wall is left untouched and flagged."""
+    vnew = ws[7]
+    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl, posl, znl, vnewl, worst, rows = lws
     h = 0.5 * d
-    with_walls = walls.shape[1] >= 2
-    # ---- flow -> forces of each chain, packed into the lanes
     for m in range(LANES):
-        f = group[m]
-        forces(f, offset[f], n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
-               av, bv, bw, bend, tang)  # fmt: skip
-        kbl[0, m] = kb[f]
-        for i in range(n):
-            avl[i, m] = av[i]
-            for c in range(3):
-                zl[i, c, m] = z[f, i, c]
-                bvl[i, c, m] = bv[i, c]
-                bwl[i, c, m] = bw[i, c]
-        for j in range(n + 1):
-            for c in range(3):
-                tangl[j, c, m] = tang[j, c]
-                bendl[j, c, m] = bend[j, c]
-    # ---- constraints: the four block LDL^T sweeps in one
+        rows[m] = offset[group[m]]
+        kbl[0, m] = kb[group[m]]
+    # ---- flow -> forces, constraints (the four block LDL^T sweeps in one) -> velocities
+    forces_lanes(group, rows, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
+                 zl, avl, bvl, bwl, bendl, tangl)  # fmt: skip
     ldl_full_lanes(n, zl, tangl, bendl, avl, bvl, bwl, kbl, dt, a_w, w_ref, sx, h, facl, yl)
-    # ---- velocities and update of each chain (a chain near a wall: left to its own step)
-    for m in range(LANES):
-        f = group[m]
-        for i in range(n):
-            for c in range(6):
-                y[i, c] = yl[i, c, m]
-        _velocities(m, n, 3, avl, bvl, y, sx, vnew)
-        if with_walls and not surely_clear(walls, pos, f, n, vnew, dt, reach + d):
-            fallback[m] = True
-            continue
-        fallback[m] = False
-        defect[f] = update(f, n, pos, z, vel, omega, vnew, y, h, dt, False)
-        touch[f] = 0
-        nsub[f] = 1
+    velocities_lanes(n, 3, 3, avl, bvl, yl, sx, vnewl)
+    _flag_near_walls(group, n, 3, vnewl, walls, pos, dt, reach + d, vnew, fallback)
+    # ---- update of the others
+    update_lanes(group, n, pos, omega, zl, vnewl, yl, h, dt, posl, znl, worst)
+    _keep(group, n, False, pos, z, vel, omega, posl, znl, vnewl, yl, worst, fallback, defect,
+          touch, nsub)  # fmt: skip

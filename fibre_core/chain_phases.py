@@ -20,7 +20,7 @@ from .kernels import rotation_coefficients, turn
 #: Taylor coefficients of ``atan t = t (1 + sum_k c_k t^2k)``, ``k = 1..7``.
 _ATAN = (-1.0 / 3, 1.0 / 5, -1.0 / 7, 1.0 / 9, -1.0 / 11, 1.0 / 13, -1.0 / 15)
 #: Largest ``|t|`` of the series: the first term left out, ``t^17 / 17``, is 6e-18 ``|t|``.
-_ATAN_SERIES_MAX = 0.1
+ATAN_SERIES_MAX = 0.1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -28,13 +28,18 @@ def joint_angle(sn, cs):
     """``atan2(sn, cs)`` (rad): by its Taylor series in ``t = sn / cs`` to ``t^15`` when
     ``cs > 0`` and ``|t| <= 0.1`` (joint angles below 5.7 deg: a flexible chain's joints;
     exact to round-off, a few times cheaper than ``atan2``), else by ``atan2``."""
-    if cs > 0.0 and abs(sn) <= _ATAN_SERIES_MAX * cs:
-        t = sn / cs
-        t2 = t * t
-        c = _ATAN
-        p = c[4] + t2 * (c[5] + t2 * c[6])
-        return t * (1.0 + t2 * (c[0] + t2 * (c[1] + t2 * (c[2] + t2 * (c[3] + t2 * p)))))
+    if cs > 0.0 and abs(sn) <= ATAN_SERIES_MAX * cs:
+        return atan_series(sn / cs)
     return math.atan2(sn, cs)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def atan_series(t):
+    """``atan t`` by its Taylor series to ``t^15`` (``|t| <= 0.1``; float64 or lanes)."""
+    t2 = t * t
+    c = _ATAN
+    p = c[4] + t2 * (c[5] + t2 * c[6])
+    return t * (1.0 + t2 * (c[0] + t2 * (c[1] + t2 * (c[2] + t2 * (c[3] + t2 * p)))))
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -105,15 +105,27 @@ def rotate(zx, zy, zz, wx, wy, wz, dt):
 _R = (1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0)
 
 
+#: Largest ``theta^2`` of the series of :func:`rotation_coefficients`.
+ROTATION_SERIES_MAX = 1e-4
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rotation_series(th2, dt):
+    """``(a, b)`` of :func:`rotation_coefficients` by their series in ``th2 = theta^2``
+    (``th2 < ROTATION_SERIES_MAX``); float64 or :data:`~fibre_core.simd.f64x4` lanes."""
+    a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
+    b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
+    return a, b
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def rotation_coefficients(wx, wy, wz, dt):
     """``a = sin(theta) / |w|``, ``b = (1 - cos theta) / |w|^2`` of :func:`rotate`,
     ``theta = |w| dt``; below ``theta = 0.01`` by their series to round-off (next terms
     below 1e-16 relative; multiplied by the reciprocals of the divisors)."""
     th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
-    if th2 < 1e-4:
-        a = dt * (1.0 - th2 * _R[0] * (1.0 - th2 * _R[1] * (1.0 - th2 * _R[2])))
-        b = dt * dt * 0.5 * (1.0 - th2 * _R[3] * (1.0 - th2 * _R[4] * (1.0 - th2 * _R[5])))
+    if th2 < ROTATION_SERIES_MAX:
+        a, b = rotation_series(th2, dt)
     else:
         th = math.sqrt(th2)
         a = dt * math.sin(th) / th

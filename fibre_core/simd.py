@@ -29,6 +29,7 @@ indices) and not bounds-checked.
 
 from __future__ import annotations
 
+import math
 import operator
 
 from llvmlite import ir
@@ -223,6 +224,41 @@ for _op, _fn in (
 def _lanes_neg(a):
     if _is_vec(a):
         return lambda a: vneg(a)
+
+
+@intrinsic
+def vsqrt(typingctx, a):
+    """``sqrt(a)`` lane by lane (``llvm.sqrt``: correctly rounded, as numba's scalar
+    ``math.sqrt``)."""
+    if _is_vec(a):
+
+        def codegen(context, builder, sig, args):
+            fnty = ir.FunctionType(VECTOR, [VECTOR])
+            fn = cgutils.get_or_insert_function(builder.module, fnty, f"llvm.sqrt.v{LANES}f64")
+            return builder.call(fn, args)
+
+        return f64x4(a), codegen
+
+
+@overload(math.sqrt, inline="always")
+def _lanes_sqrt(a):
+    if _is_vec(a):
+        return lambda a: vsqrt(a)
+
+
+@intrinsic
+def pack4(typingctx, x0, x1, x2, x3):
+    """The four real numbers ``x0..x3`` as lanes 0..3."""
+    if all(_real(x) for x in (x0, x1, x2, x3)):
+
+        def codegen(context, builder, sig, args):
+            out = ir.Constant(VECTOR, ir.Undefined)
+            for k, (v, t) in enumerate(zip(args, sig.args, strict=True)):
+                v = context.cast(builder, v, t, types.float64)
+                out = builder.insert_element(out, v, ir.Constant(ir.IntType(32), k))
+            return out
+
+        return f64x4(x0, x1, x2, x3), codegen
 
 
 # ---- code for one chain or four: zeros and array access of either kind

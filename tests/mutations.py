@@ -223,40 +223,47 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "lanes-skip-wall-contact",
-        "planar chains stepped in vector lanes: a chain within reach of a wall is stepped"
-        " freely in its lane instead of taking its own step with the contact",
-        (
-            Edit(
-                "fibre_core/chain_lanes.py",
-                r"(_velocities\(m, n, 2, [^\n]*\n\s*)"
-                r"if with_walls and not surely_clear\(walls, pos, f, n, vnew, dt, reach \+ d\):",
-                r"\1if False:",
-            ),
-        ),
-    ),
-    Mutation(
-        "lanes-full-skip-wall-contact",
-        "out-of-plane chains stepped in vector lanes: a chain within reach of a wall is"
+        "chains stepped in vector lanes (planar and 3D): a chain within reach of a wall is"
         " stepped freely in its lane instead of taking its own step with the contact",
         (
             Edit(
                 "fibre_core/chain_lanes.py",
-                r"(_velocities\(m, n, 3, [^\n]*\n\s*)"
-                r"if with_walls and not surely_clear\(walls, pos, f, n, vnew, dt, reach \+ d\):",
-                r"\1if False:",
+                r"fallback\[m\] = not surely_clear\([^\n]*\)",
+                "fallback[m] = False",
             ),
         ),
     ),
     Mutation(
-        "lanes-full-tangent-shift",
-        "out-of-plane chains stepped in vector lanes: each joint's tangent packed one joint"
-        " off (the lane sweep's bending projections on the neighbouring joint's tangent)",
+        "lanes-full-tangent-unnormalised",
+        "out-of-plane chains stepped in vector lanes: each joint's tangent (z_j + z_j+1) / 2"
+        " instead of normalised (the lanes' forces only)",
         (
             Edit(
-                "fibre_core/chain_lanes.py",
-                r"tangl\[j, c, m\] = tang\[j, c\]",
-                "tangl[j, c, m] = tang[max(j - 1, 0), c]",
+                "fibre_core/lane_phases.py",
+                r"it = 1\.0 / math\.sqrt\(zero \+ t0 \* t0 \+ t1 \* t1 \+ t2 \* t2\)",
+                "it = 0.5",
             ),
+        ),
+    ),
+    Mutation(
+        "lanes-planar-bend-sign",
+        "planar chains stepped in vector lanes: the joint angles' sign flipped in the lanes'"
+        " forces only (the bending torque against the bend)",
+        (
+            Edit(
+                "fibre_core/lane_phases.py",
+                r"_joint_angle\(z0x \* z1y - z0y \* z1x,",
+                "_joint_angle(z0y * z1x - z0x * z1y,",
+            ),
+        ),
+    ),
+    Mutation(
+        "lanes-update-common-rotation-x2",
+        "chains stepped in vector lanes: the chain's common second-order rotation doubled in"
+        " the lanes' update (planar and 3D)",
+        (
+            Edit("fibre_core/lane_phases.py", r"k = 0\.5 / n", "k = 1.0 / n"),
+            Edit("fibre_core/lane_phases.py", r"dwz \* \(0\.5 / n\)", "dwz * (1.0 / n)"),
         ),
     ),
     Mutation(

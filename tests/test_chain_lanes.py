@@ -132,7 +132,7 @@ def test_the_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
     h = 0.5 * d
     sx = a_w / h
     kb = np.array([1e-9, 2.6e-14 / d, 3e-10, 7e-11])  # a different bending per lane
-    zl, avl, bvl, bwl, bendl, kbl, facl, yl = lanes_workspace(n)
+    zl, avl, bvl, bwl, bendl, kbl, facl, yl = lanes_workspace(n)[:8]
     want = np.zeros((LANES, n, 6))
     tang = np.zeros((n + 1, 3))  # not read by the planar sweep
     for m in range(LANES):
@@ -169,7 +169,7 @@ def test_the_full_lane_sweep_is_the_scalar_sweep_bit_for_bit(n):
     h = 0.5 * d
     sx = a_w / h
     kb = np.array([1e-12, 2.6e-14 / d, 3e-13, 7e-14])  # a different bending per lane
-    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl = lanes_workspace_full(n)
+    zl, tangl, bendl, avl, bvl, bwl, kbl, facl, yl = lanes_workspace_full(n)[:9]
     want = np.zeros((LANES, n, 6))
     for m in range(LANES):
         z, tang, bend, av, bv, bw = _chain_inputs_3d(rng, n)

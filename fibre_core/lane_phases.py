@@ -1,0 +1,301 @@
+"""Forces and update of four flexible chains at once, one per vector lane (issue 14):
+:func:`fibre_core.chain_phases.forces` and :func:`~fibre_core.chain_phases.update` (not
+within reach of a wall), and their planar forms, in :mod:`fibre_core.simd` lanes,
+operation for operation, so each lane is bit for bit the one-chain result
+(``tests/test_chain_lanes.py``).
+
+The state is read straight from the population's arrays, chain ``g[m]`` into lane ``m``
+(:func:`_gather`), and the results written back only for the chains the caller keeps
+(:func:`scatter_update`). The one-chain code's branches on values (the drag law's
+regimes, the joint angle's series or ``atan2``, the rotation's series or sines) take the
+vector path when all four lanes take the same branch, and the scalar function of each
+lane otherwise (:func:`_drag_factor`, :func:`_joint_angle`, :func:`_rotation`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .chain_phases import ATAN_SERIES_MAX, _turn_planar, atan_series, joint_angle
+from .drag import MORSI_ALEXANDER, drag_factor
+from .kernels import ROTATION_SERIES_MAX, rotation_coefficients, rotation_series, turn
+from .simd import LANES, lane, load2, load3, pack4, splat, store2, store3, zero_like
+
+_OPT = dict(cache=True, inline="always", error_model="numpy")
+
+
+@njit(**_OPT)
+def _gather(a, g, i, c):
+    """``a[g[m], i, c]`` of the four chains ``g`` as lanes."""
+    return pack4(a[g[0], i, c], a[g[1], i, c], a[g[2], i, c], a[g[3], i, c])
+
+
+@njit(**_OPT)
+def _gather_row(a, o, i, c):
+    """``a[o[m] + i, c]`` (a flow array's rows of the four chains) as lanes."""
+    return pack4(a[o[0] + i, c], a[o[1] + i, c], a[o[2] + i, c], a[o[3] + i, c])
+
+
+@njit(**_OPT)
+def _gather_grad(a, o, i, r, c):
+    """``a[o[m] + i, r, c]`` (the velocity gradients at the four chains' spheres)."""
+    return pack4(a[o[0] + i, r, c], a[o[1] + i, r, c], a[o[2] + i, r, c], a[o[3] + i, r, c])
+
+
+@njit(**_OPT)
+def _drag_factor(re):
+    """:func:`fibre_core.drag.drag_factor` of each lane (1 in Stokes flow, all lanes)."""
+    stokes = True
+    for m in range(LANES):
+        if not lane(re, m) < MORSI_ALEXANDER[0, 0]:
+            stokes = False
+    if stokes:
+        return splat(1.0)
+    return pack4(drag_factor(lane(re, 0)), drag_factor(lane(re, 1)), drag_factor(lane(re, 2)),
+                 drag_factor(lane(re, 3)))  # fmt: skip
+
+
+@njit(**_OPT)
+def _joint_angle(sn, cs):
+    """:func:`fibre_core.chain_phases.joint_angle` of each lane."""
+    series = True
+    for m in range(LANES):
+        s, c = lane(sn, m), lane(cs, m)
+        if not (c > 0.0 and abs(s) <= ATAN_SERIES_MAX * c):
+            series = False
+    if series:
+        return atan_series(sn / cs)
+    a0, a1 = joint_angle(lane(sn, 0), lane(cs, 0)), joint_angle(lane(sn, 1), lane(cs, 1))
+    a2, a3 = joint_angle(lane(sn, 2), lane(cs, 2)), joint_angle(lane(sn, 3), lane(cs, 3))
+    return pack4(a0, a1, a2, a3)
+
+
+@njit(**_OPT)
+def _scale(theta, sn):
+    """``theta / sn if sn > 1e-300 else 1.0`` of each lane (:func:`chain_phases._bend`)."""
+    for m in range(LANES):
+        if not lane(sn, m) > 1e-300:
+            out = [lane(theta, k) / lane(sn, k) if lane(sn, k) > 1e-300 else 1.0
+                   for k in range(LANES)]  # fmt: skip
+            return pack4(out[0], out[1], out[2], out[3])
+    return theta / sn
+
+
+@njit(**_OPT)
+def _rotation(wx, wy, wz, dt):
+    """:func:`fibre_core.kernels.rotation_coefficients` of each lane."""
+    th2 = (wx * wx + wy * wy + wz * wz) * dt * dt
+    for m in range(LANES):
+        if not lane(th2, m) < ROTATION_SERIES_MAX:
+            a0, b0 = rotation_coefficients(lane(wx, 0), lane(wy, 0), lane(wz, 0), dt)
+            a1, b1 = rotation_coefficients(lane(wx, 1), lane(wy, 1), lane(wz, 1), dt)
+            a2, b2 = rotation_coefficients(lane(wx, 2), lane(wy, 2), lane(wz, 2), dt)
+            a3, b3 = rotation_coefficients(lane(wx, 3), lane(wy, 3), lane(wz, 3), dt)
+            return pack4(a0, a1, a2, a3), pack4(b0, b1, b2, b3)
+    return rotation_series(th2, dt)
+
+
+@njit(**_OPT)
+def _close_lanes(n, nc, posl, znl, h):
+    """:func:`fibre_core.chain_phases._close` of components ``0..nc - 1`` in lanes: the
+    chains rebuilt from their directions about their centroids."""
+    for c in range(nc):
+        cen = splat(0.0)
+        for i in range(n):
+            cen = cen + load3(posl, i, c)
+        cen = cen / n
+        acc = tot = splat(0.0)
+        for i in range(n):
+            if i > 0:
+                acc = acc + h * (load3(znl, i - 1, c) + load3(znl, i, c))
+            tot = tot + acc
+        shift = cen - tot / n
+        acc = splat(0.0)
+        for i in range(n):
+            if i > 0:
+                acc = acc + h * (load3(znl, i - 1, c) + load3(znl, i, c))
+            store3(posl, i, c, shift + acc)
+
+
+@njit(cache=True, error_model="numpy")
+def forces_lanes(g, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt, zl,
+                 avl, bvl, bwl, bendl, tangl):  # fmt: skip
+    """:func:`fibre_core.chain_phases.forces` of the chains ``g`` (flow rows from ``o``)
+    into the lane arrays of :func:`fibre_core.chain_lanes.lanes_workspace_full`, with
+    their directions ``zl``."""
+    zero = splat(0.0)
+    idt = inertia / dt
+    for i in range(n):
+        sl = zero
+        for c in range(3):
+            e = _gather_row(u, o, i, c) - _gather(vel, g, i, c)
+            sl = sl + e * e
+        cd = c_t * _drag_factor(math.sqrt(sl) * d / nu)
+        store2(avl, i, m_dt + cd)
+        for c in range(3):
+            store3(bvl, i, c, m_dt * _gather(vel, g, i, c) + cd * _gather_row(u, o, i, c))
+            store3(zl, i, c, _gather(z, g, i, c))
+        om0 = 0.5 * (_gather_grad(grad, o, i, 2, 1) - _gather_grad(grad, o, i, 1, 2))
+        om1 = 0.5 * (_gather_grad(grad, o, i, 0, 2) - _gather_grad(grad, o, i, 2, 0))
+        om2 = 0.5 * (_gather_grad(grad, o, i, 1, 0) - _gather_grad(grad, o, i, 0, 1))
+        store3(bwl, i, 0, idt * _gather(omega, g, i, 0) + c_r * om0)
+        store3(bwl, i, 1, idt * _gather(omega, g, i, 1) + c_r * om1)
+        store3(bwl, i, 2, idt * _gather(omega, g, i, 2) + c_r * om2)
+    for c in range(3):  # no joint beyond the chain's ends
+        store3(bendl, 0, c, zero)
+        store3(bendl, n, c, zero)
+        store3(tangl, 0, c, zero)
+        store3(tangl, n, c, zero)
+    for j in range(n - 1):
+        z0x, z0y, z0z = load3(zl, j, 0), load3(zl, j, 1), load3(zl, j, 2)
+        z1x, z1y, z1z = load3(zl, j + 1, 0), load3(zl, j + 1, 1), load3(zl, j + 1, 2)
+        # chain_phases._bend: the rotation vector taking z_j to z_{j+1}
+        cx = z0y * z1z - z0z * z1y
+        cy = z0z * z1x - z0x * z1z
+        cz = z0x * z1y - z0y * z1x
+        sn = math.sqrt(cx * cx + cy * cy + cz * cz)
+        cs = z0x * z1x + z0y * z1y + z0z * z1z
+        scale = _scale(_joint_angle(sn, cs), sn)
+        store3(bendl, j + 1, 0, cx * scale)
+        store3(bendl, j + 1, 1, cy * scale)
+        store3(bendl, j + 1, 2, cz * scale)
+        t0, t1, t2 = z0x + z1x, z0y + z1y, z0z + z1z
+        it = 1.0 / math.sqrt(zero + t0 * t0 + t1 * t1 + t2 * t2)
+        store3(tangl, j + 1, 0, t0 * it)
+        store3(tangl, j + 1, 1, t1 * it)
+        store3(tangl, j + 1, 2, t2 * it)
+
+
+@njit(cache=True, error_model="numpy")
+def velocities_lanes(n, nc, xo, avl, bvl, yl, sx, vnewl):
+    """Sphere velocities ``vnewl[:, :nc]`` (``nc`` = 3, or 2 for planar chains) from the
+    joint forces ``yl[:, xo:xo + nc]``, as in :func:`fibre_core.flexible._chain_step`."""
+    zero = splat(0.0)
+    for i in range(n):
+        ia = 1.0 / load2(avl, i)
+        for c in range(nc):
+            xm = sx * load3(yl, i - 1, xo + c) if i > 0 else zero
+            xp = sx * load3(yl, i, xo + c) if i < n - 1 else zero
+            store3(vnewl, i, c, (load3(bvl, i, c) + xm - xp) * ia)
+
+
+@njit(cache=True, error_model="numpy")
+def update_lanes(g, n, pos, omega, zl, vnewl, yl, h, dt, posl, znl, worst):
+    """:func:`fibre_core.chain_phases.update` (``near`` false) of the chains ``g`` into
+    lane arrays: positions ``posl`` and directions ``znl (n, 3, 4)`` after the joint
+    closure, the joint defects before it into ``worst (4,)``. Nothing is written to the
+    population's arrays (:func:`scatter_update` does)."""
+    zero = zero_like(h)
+    dwx = dwy = dwz = splat(0.0)
+    for i in range(n):
+        dwx = dwx + (load3(yl, i, 0) - _gather(omega, g, i, 0))
+        dwy = dwy + (load3(yl, i, 1) - _gather(omega, g, i, 1))
+        dwz = dwz + (load3(yl, i, 2) - _gather(omega, g, i, 2))
+    k = 0.5 / n
+    dwx, dwy, dwz = dwx * k, dwy * k, dwz * k
+    a2, b2 = _rotation(dwx, dwy, dwz, dt)  # the common rotation: once for the chain
+    for i in range(n):
+        wx, wy, wz = load3(yl, i, 0), load3(yl, i, 1), load3(yl, i, 2)
+        for c in range(3):
+            store3(posl, i, c, _gather(pos, g, i, c) + dt * load3(vnewl, i, c))
+        a, b = _rotation(wx, wy, wz, dt)
+        zx, zy, zz = turn(load3(zl, i, 0), load3(zl, i, 1), load3(zl, i, 2), wx, wy, wz, a, b)
+        zx, zy, zz = turn(zx, zy, zz, dwx, dwy, dwz, a2, b2)
+        store3(znl, i, 0, zx)
+        store3(znl, i, 1, zy)
+        store3(znl, i, 2, zz)
+    for m in range(LANES):
+        worst[m] = zero
+    for j in range(n - 1):
+        gp = splat(0.0)
+        for c in range(3):
+            e = (load3(posl, j, c) + h * load3(znl, j, c) - load3(posl, j + 1, c)
+                 + h * load3(znl, j + 1, c))  # fmt: skip
+            gp = gp + e * e
+        s = math.sqrt(gp)
+        for m in range(LANES):
+            worst[m] = max(worst[m], lane(s, m))
+    _close_lanes(n, 3, posl, znl, h)
+
+
+@njit(cache=True, error_model="numpy")
+def scatter_update(f, m, n, pos, z, vel, omega, posl, znl, vnewl, yl):
+    """Chain ``f`` takes lane ``m`` of the update: positions, directions, velocities and
+    angular velocities."""
+    for i in range(n):
+        for c in range(3):
+            pos[f, i, c] = posl[i, c, m]
+            z[f, i, c] = znl[i, c, m]
+            vel[f, i, c] = vnewl[i, c, m]
+            omega[f, i, c] = yl[i, c, m]
+
+
+@njit(cache=True, error_model="numpy")
+def forces_planar_lanes(g, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia, dt,
+                        zl, avl, bvl, bwl, bendl):  # fmt: skip
+    """:func:`fibre_core.chain_phases.forces_planar` of the chains ``g`` into the lane
+    arrays of :func:`fibre_core.chain_lanes.lanes_workspace` (in-plane directions ``zl``,
+    ``bwl`` and ``bendl`` their z components; no tangents: the planar sweep reads none)."""
+    idt = inertia / dt
+    for i in range(n):
+        s0 = _gather_row(u, o, i, 0) - _gather(vel, g, i, 0)
+        s1 = _gather_row(u, o, i, 1) - _gather(vel, g, i, 1)
+        cd = c_t * _drag_factor(math.sqrt(s0 * s0 + s1 * s1) * d / nu)
+        store2(avl, i, m_dt + cd)
+        for c in range(2):
+            store3(bvl, i, c, m_dt * _gather(vel, g, i, c) + cd * _gather_row(u, o, i, c))
+            store3(zl, i, c, _gather(z, g, i, c))
+        om = 0.5 * (_gather_grad(grad, o, i, 1, 0) - _gather_grad(grad, o, i, 0, 1))
+        store3(bwl, i, 0, idt * _gather(omega, g, i, 2) + c_r * om)
+    store3(bendl, 0, 0, splat(0.0))  # no joint beyond the chain's ends
+    store3(bendl, n, 0, splat(0.0))
+    for j in range(n - 1):
+        z0x, z0y = load3(zl, j, 0), load3(zl, j, 1)
+        z1x, z1y = load3(zl, j + 1, 0), load3(zl, j + 1, 1)
+        store3(bendl, j + 1, 0, _joint_angle(z0x * z1y - z0y * z1x, z0x * z1x + z0y * z1y))
+
+
+@njit(cache=True, error_model="numpy")
+def update_planar_lanes(g, n, pos, omega, zl, vnewl, yl, h, dt, posl, znl, worst):
+    """:func:`fibre_core.chain_phases.update_planar` of the chains ``g`` into lane arrays
+    (in-plane positions ``posl`` and directions ``znl (n, 2, 4)``, joint defects ``worst``),
+    as :func:`update_lanes`; ``yl``: the planar sweep's ``(omega_z, Xs_x, Xs_y)``."""
+    zero = splat(0.0)
+    dwz = zero
+    for i in range(n):
+        dwz = dwz + (load3(yl, i, 0) - _gather(omega, g, i, 2))
+    dwz = dwz * (0.5 / n)
+    for i in range(n):
+        w = load3(yl, i, 0) + dwz
+        for c in range(2):
+            store3(posl, i, c, _gather(pos, g, i, c) + dt * load3(vnewl, i, c))
+        # the sphere's rotation and the common one are about the same axis: one rotation
+        a, b = _rotation(zero, zero, w, dt)
+        zx, zy = _turn_planar(load3(zl, i, 0), load3(zl, i, 1), w, a, b)
+        store3(znl, i, 0, zx)
+        store3(znl, i, 1, zy)
+    for m in range(LANES):
+        worst[m] = 0.0
+    for j in range(n - 1):
+        g0 = (load3(posl, j, 0) + h * load3(znl, j, 0) - load3(posl, j + 1, 0)
+              + h * load3(znl, j + 1, 0))  # fmt: skip
+        g1 = (load3(posl, j, 1) + h * load3(znl, j, 1) - load3(posl, j + 1, 1)
+              + h * load3(znl, j + 1, 1))  # fmt: skip
+        s = math.sqrt(g0 * g0 + g1 * g1)
+        for m in range(LANES):
+            worst[m] = max(worst[m], lane(s, m))
+    _close_lanes(n, 2, posl, znl, h)
+
+
+@njit(cache=True, error_model="numpy")
+def scatter_update_planar(f, m, n, pos, z, vel, omega, posl, znl, vnewl, yl):
+    """Chain ``f`` takes lane ``m`` of the planar update (its in-plane components and
+    ``omega_z``; the others stay zero)."""
+    for i in range(n):
+        for c in range(2):
+            pos[f, i, c] = posl[i, c, m]
+            z[f, i, c] = znl[i, c, m]
+            vel[f, i, c] = vnewl[i, c, m]
+        omega[f, i, 2] = yl[i, 0, m]
