@@ -8,13 +8,14 @@ vector (:mod:`fibre_core.simd`: the same IEEE operations in the same order, so e
 lane's result is bit for bit that of :func:`~fibre_core.chain_planar.ldl_planar`; tested).
 
 :func:`step_lanes` is the free planar step of :func:`fibre_core.flexible._chain_step`
-(flow -> forces -> constraints -> update) for such a group: each chain's forces
-(:func:`~fibre_core.chain_phases.forces_planar`) are packed into the lane layout, the
-four sweeps run as one, then each chain takes its velocities and update. A chain that
-may come within reach of a wall in the step (:func:`fibre_core.walls.surely_clear`
-false) is left untouched and flagged: :func:`fibre_core.flexible.flexible_step` then
-steps it alone, with its contact, as before. The lane layout puts the lane index
-innermost: ``(n_max, k, 4)``.
+(flow -> forces -> constraints -> update) for such a group, every phase in lanes: the
+forces gather the four chains' state and flow into the lane layout
+(:func:`~fibre_core.lane_phases.forces_planar_lanes`), the four sweeps run as one, then
+the velocities and the update (:mod:`fibre_core.lane_phases`), written back chain by
+chain. A chain that may come within reach of a wall in the step
+(:func:`fibre_core.walls.surely_clear` false) is not written back and is flagged:
+:func:`fibre_core.flexible.flexible_step` then steps it alone, with its contact, as
+before. The lane layout puts the lane index innermost: ``(n_max, k, 4)``.
 
 :func:`step_lanes_full` is the same for four free out-of-plane (3D) chains: their 6x6-block
 sweep is :func:`fibre_core.chain_ldl._ldl6` itself, compiled for lanes

@@ -128,14 +128,17 @@ def forces_lanes(g, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, inertia
     zero = splat(0.0)
     idt = inertia / dt
     for i in range(n):
-        sl = zero
-        for c in range(3):
-            e = _gather_row(u, o, i, c) - _gather(vel, g, i, c)
-            sl = sl + e * e
+        # each value gathered once (the stores into the lanes may alias, for the compiler)
+        u0, u1, u2 = _gather_row(u, o, i, 0), _gather_row(u, o, i, 1), _gather_row(u, o, i, 2)
+        v0, v1, v2 = _gather(vel, g, i, 0), _gather(vel, g, i, 1), _gather(vel, g, i, 2)
+        e0, e1, e2 = u0 - v0, u1 - v1, u2 - v2
+        sl = zero + e0 * e0 + e1 * e1 + e2 * e2
         cd = c_t * _drag_factor(math.sqrt(sl) * d / nu)
         store2(avl, i, m_dt + cd)
+        store3(bvl, i, 0, m_dt * v0 + cd * u0)
+        store3(bvl, i, 1, m_dt * v1 + cd * u1)
+        store3(bvl, i, 2, m_dt * v2 + cd * u2)
         for c in range(3):
-            store3(bvl, i, c, m_dt * _gather(vel, g, i, c) + cd * _gather_row(u, o, i, c))
             store3(zl, i, c, _gather(z, g, i, c))
         om0 = 0.5 * (_gather_grad(grad, o, i, 2, 1) - _gather_grad(grad, o, i, 1, 2))
         om1 = 0.5 * (_gather_grad(grad, o, i, 0, 2) - _gather_grad(grad, o, i, 2, 0))
@@ -240,13 +243,16 @@ def forces_planar_lanes(g, o, n, z, vel, omega, u, grad, d, nu, c_t, c_r, m_dt, 
     ``bwl`` and ``bendl`` their z components; no tangents: the planar sweep reads none)."""
     idt = inertia / dt
     for i in range(n):
-        s0 = _gather_row(u, o, i, 0) - _gather(vel, g, i, 0)
-        s1 = _gather_row(u, o, i, 1) - _gather(vel, g, i, 1)
+        u0, u1 = _gather_row(u, o, i, 0), _gather_row(u, o, i, 1)
+        v0, v1 = _gather(vel, g, i, 0), _gather(vel, g, i, 1)
+        s0 = u0 - v0
+        s1 = u1 - v1
         cd = c_t * _drag_factor(math.sqrt(s0 * s0 + s1 * s1) * d / nu)
         store2(avl, i, m_dt + cd)
-        for c in range(2):
-            store3(bvl, i, c, m_dt * _gather(vel, g, i, c) + cd * _gather_row(u, o, i, c))
-            store3(zl, i, c, _gather(z, g, i, c))
+        store3(bvl, i, 0, m_dt * v0 + cd * u0)
+        store3(bvl, i, 1, m_dt * v1 + cd * u1)
+        store3(zl, i, 0, _gather(z, g, i, 0))
+        store3(zl, i, 1, _gather(z, g, i, 1))
         om = 0.5 * (_gather_grad(grad, o, i, 1, 0) - _gather_grad(grad, o, i, 0, 1))
         store3(bwl, i, 0, idt * _gather(omega, g, i, 2) + c_r * om)
     store3(bendl, 0, 0, splat(0.0))  # no joint beyond the chain's ends
