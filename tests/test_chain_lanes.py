@@ -17,6 +17,7 @@ from fibre_core.chain_lanes import (
     ldl_planar_lanes,
 )
 from fibre_core.chain_ldl import ldl_full, ldl_workspace
+from fibre_core.chain_phases import is_planar
 from fibre_core.chain_planar import ldl_planar
 from fibre_core.contact import ContactModel
 from fibre_core.flexible import flexible_step
@@ -251,3 +252,31 @@ def test_the_step_in_lanes_is_the_step_one_chain_at_a_time():
     assert np.array_equal(a.f_pos[20], _population().f_pos[20])  # inactive: not moved
     moved = np.abs(a.f_pos - _population().f_pos).max(axis=(1, 2))
     assert (np.delete(moved, 20) > 1e-5).all()
+
+
+@njit(cache=True)
+def _is_planar(z, vel, omega, u, grad):
+    return is_planar(0, 0, z.shape[1], z, vel, omega, u, grad)
+
+
+def test_is_planar_tests_every_out_of_plane_component():
+    # the lanes group chains by it: any nonzero, inf, nan or subnormal out-of-plane value
+    # of the chain or of the flow at its spheres makes the chain not planar
+    n = 5
+    rng = np.random.default_rng(8)
+    z, vel, omega = (rng.standard_normal((1, n, 3)) for _ in range(3))
+    u, grad = rng.standard_normal((n, 3)), rng.standard_normal((n, 3, 3))
+    z[..., 2] = vel[..., 2] = omega[..., :2] = u[:, 2] = 0.0
+    grad[:, 2, :] = grad[:, :, 2] = 0.0
+    z[0, 1, 2] = -0.0  # a signed zero is zero
+    assert _is_planar(z, vel, omega, u, grad)
+    slots = [(z, (0, 3, 2)), (vel, (0, 4, 2)), (omega, (0, 0, 0)), (omega, (0, 2, 1)),
+             (u, (1, 2)), *((grad, (2, 2, c)) for c in range(3)), (grad, (3, 0, 2)),
+             (grad, (4, 1, 2))]  # fmt: skip
+    for arr, idx in slots:
+        for value in (1e-3, -2.0, 5e-324, np.inf, -np.inf, np.nan):
+            keep = arr[idx]
+            arr[idx] = value
+            assert not _is_planar(z, vel, omega, u, grad), (idx, value)
+            arr[idx] = keep
+    assert _is_planar(z, vel, omega, u, grad)
