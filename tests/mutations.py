@@ -83,6 +83,21 @@ def _flip_vorticity(a: int, b: int) -> str:
     return rf"0.5 * (\g<g>[\g<pre>{b}, {a}] - \g<g>[\g<pre>{a}, {b}])"
 
 
+#: The flexible kernel's forces, planar and 3D, four chains in vector lanes.
+_LANE_PHASES = "fibre_core/lane_phases.py"
+
+
+def _lane_vorticity_flip(a: int, b: int, prefix: str = "") -> Edit:
+    """``0.5 * (G[a, b] - G[b, a])`` of the lanes' gathered gradients, flipped (only
+    after ``prefix``, if given)."""
+    g = r"_gather_grad\(grad, o, i, {}, {}\)"
+    return Edit(
+        _LANE_PHASES,
+        rf"({prefix}0\.5 \* \(){g.format(a, b)} - {g.format(b, a)}\)",
+        rf"\g<1>_gather_grad(grad, o, i, {b}, {a}) - _gather_grad(grad, o, i, {a}, {b}))",
+    )
+
+
 _OMEGA = {"x": (2, 1), "y": (0, 2), "z": (1, 0)}
 _KERNELS = {"rigid": "fibre_core/rigid_forces.py", "flexible": "fibre_core/chain_phases.py"}
 #: The modules defining each kernel's drag coefficients ``c_t``, ``c_r``.
@@ -123,7 +138,10 @@ MUTATIONS: tuple[Mutation, ...] = (
         Mutation(
             f"torque-{c}-{kind}",
             f"{kind} kernel: sign of the fluid torque's {c} component pi mu d^3 Omega_{c} flipped",
-            (Edit(path, _vorticity(*_OMEGA[c]), _flip_vorticity(*_OMEGA[c])),),
+            (
+                Edit(path, _vorticity(*_OMEGA[c]), _flip_vorticity(*_OMEGA[c])),
+                *((_lane_vorticity_flip(*_OMEGA[c]),) if kind == "flexible" else ()),
+            ),
         )
         for kind, path in _KERNELS.items()
         for c in "xyz"
@@ -137,6 +155,7 @@ MUTATIONS: tuple[Mutation, ...] = (
                 r"c_r \* \(0\.5 \* \(grad\[k, 1, 0\] - grad\[k, 0, 1\]\)\)",
                 "c_r * (0.5 * (grad[k, 0, 1] - grad[k, 1, 0]))",
             ),
+            _lane_vorticity_flip(1, 0, prefix="om = "),
         ),
     ),
     Mutation(
@@ -476,7 +495,10 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "sphere-reynolds-radius-flexible",
         "flexible kernel: the sphere Reynolds number of the drag law built on the radius, not d",
-        (Edit("fibre_core/chain_phases.py", r"\) \* d / nu\)", ") * 0.5 * d / nu)"),),
+        tuple(
+            Edit(path, r"\) \* d / nu\)", ") * 0.5 * d / nu)")
+            for path in ("fibre_core/chain_phases.py", _LANE_PHASES)
+        ),
     ),
     Mutation(
         "order-parameter-cos-alpha",
