@@ -76,10 +76,12 @@ def _joint_angle(sn, cs):
 def _scale(theta, sn):
     """``theta / sn if sn > 1e-300 else 1.0`` of each lane (:func:`chain_phases._bend`)."""
     for m in range(LANES):
-        if not lane(sn, m) > 1e-300:
-            out = [lane(theta, k) / lane(sn, k) if lane(sn, k) > 1e-300 else 1.0
-                   for k in range(LANES)]  # fmt: skip
-            return pack4(out[0], out[1], out[2], out[3])
+        if not lane(sn, m) > 1e-300:  # a straight joint: no heap list here (a hot path)
+            t0, t1, t2, t3 = lane(theta, 0), lane(theta, 1), lane(theta, 2), lane(theta, 3)
+            s0, s1, s2, s3 = lane(sn, 0), lane(sn, 1), lane(sn, 2), lane(sn, 3)
+            a0, a1 = t0 / s0 if s0 > 1e-300 else 1.0, t1 / s1 if s1 > 1e-300 else 1.0
+            a2, a3 = t2 / s2 if s2 > 1e-300 else 1.0, t3 / s3 if s3 > 1e-300 else 1.0
+            return pack4(a0, a1, a2, a3)
     return theta / sn
 
 
